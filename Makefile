@@ -1,0 +1,34 @@
+# One venv for everything; every target sets it up first.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+BIN := $(VENV)/bin
+SPEEDUP ?= 20
+
+.PHONY: setup demo test lint bench clean
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml scripts/install-system-deps.sh
+	./scripts/install-system-deps.sh
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+# Plan, check and fly the demo scene in the simulator; results under out/.
+demo: setup
+	$(BIN)/plan-mission --config configs/demo.yaml --out out/plan --plot
+	$(BIN)/check-mission out/plan/path.csv --config configs/demo.yaml --cloud out/scene/church.ply
+	$(BIN)/fly-mission out/plan/path.csv --config configs/demo.yaml --dry-run --speedup $(SPEEDUP) --log-dir out/flight --plot
+
+test: setup
+	$(PY) -m pytest -q
+
+lint: setup
+	$(BIN)/ruff check .
+
+bench: setup
+	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf out .pytest_cache

@@ -1,0 +1,30 @@
+# Vehicle limits, capture timing, budgets and link timeouts (client and simulator).
+max_speed_h_m_s: 1.5
+max_speed_v_m_s: 0.8
+max_accel_m_s2: 1.0
+max_yaw_rate_rad_s: 0.785     # 45 deg/s
+hold_s: 1.0                   # hover after settling, before each capture
+capture_timeout_s: 2.0        # wait this long for the camera's confirmation
+capture_retries: 2            # extra attempts at the same pose
+on_missing_capture: continue  # or abort
+settle_position_m: 0.10
+settle_speed_m_s: 0.05
+settle_yaw_deg: 2.0
+setpoint_rate_hz: 20.0        # 5-50 Hz
+takeoff_height_m: 1.5         # the path's first row is this high above the take-off point
+end_action: land              # or hover
+battery_budget_s: 1200.0      # flight time the battery allows, reserve excluded
+battery_min_percent: 25.0     # return to the start and land below this
+max_altitude_m: 15.0          # above the take-off point
+geofence_margin_m: 0.5        # beyond the flight volume
+heartbeat_timeout_s: 1.5      # vehicle silent this long: link lost
+link_loss_abort_s: 30.0       # lost this long: the vehicle has landed itself; give up
+command_timeout_s: 0.5        # as MAVSDK: 0.5 s per try
+command_retries: 3
+connect_timeout_s: 30.0
+arm_timeout_s: 60.0           # position estimate can take a while after boot
+origin_m: null                # null: below the first row by takeoff_height_m
+heading_deg: 0.0              # cloud +x is east, +y north (ENU)
+home_lat_deg: 49.5938         # take-off point (Olomouc, as in the thesis)
+home_lon_deg: 17.2509
+home_alt_m: 219.0
