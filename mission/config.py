@@ -94,6 +94,7 @@ class Camera:
 
     @property
     def pixel_pitch_m(self) -> float:
+        """Width of one pixel on the sensor."""
         return self.sensor_width_m / self.image_width_px
 
     def footprint_m(self, distance_m: float) -> tuple[float, float]:
@@ -278,6 +279,7 @@ def _replace(obj: Any, **changes: Any) -> Any:
 
 
 def _read_yaml(path: Path) -> dict:
+    path = Path(path)
     try:
         raw = path.read_text(encoding="utf-8")
     except OSError as error:
@@ -294,8 +296,16 @@ def _read_yaml(path: Path) -> dict:
     return data
 
 
+# YAML ints are unbounded; beyond this they cannot become a float (OverflowError).
+_LARGEST_NUMBER = 1e300
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _is_finite_number(value: Any) -> bool:
+    return _is_number(value) and abs(value) < _LARGEST_NUMBER and math.isfinite(value)
 
 
 def _convert(value: Any, spec: dict, where: str, is_deg: bool) -> Any:
@@ -309,6 +319,8 @@ def _convert(value: Any, spec: dict, where: str, is_deg: bool) -> Any:
             raise ConfigError(f"{where}: expected a whole number, got {value!r}")
         if not _is_number(value):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if isinstance(value, int) and abs(value) >= _LARGEST_NUMBER:
+            raise ConfigError(f"{where}: number too large ({len(str(abs(value)))} digits)")
         if not math.isfinite(value):
             raise ConfigError(f"{where}: must be finite, got {value!r}")
         converted = math.radians(value) if is_deg else value
@@ -326,14 +338,14 @@ def _convert(value: Any, spec: dict, where: str, is_deg: bool) -> Any:
         return float(converted) if kind == "float" else int(converted)
     if kind == "vec3":
         if (not isinstance(value, list) or len(value) != 3
-                or not all(_is_number(v) and math.isfinite(v) for v in value)):
+                or not all(_is_finite_number(v) for v in value)):
             raise ConfigError(f"{where}: expected a list of three finite numbers, "
                               f"got {value!r}")
         return tuple(float(v) for v in value)
     if kind == "matrix4":
         rows = value if isinstance(value, list) else []
         if (len(rows) != 4 or not all(isinstance(r, list) and len(r) == 4 for r in rows)
-                or not all(_is_number(v) and math.isfinite(v) for r in rows for v in r)):
+                or not all(_is_finite_number(v) for r in rows for v in r)):
             raise ConfigError(f"{where}: expected 4 rows of 4 finite numbers")
         return tuple(tuple(float(v) for v in r) for r in rows)
     if kind == "choice":
@@ -362,7 +374,10 @@ def build(cls: type, data: dict, source: str) -> Any:
         known.add(key)
         where = f"{source}: key '{key}'"
         if key in data:
-            values[f.name] = _convert(data[key], spec, where, key.endswith("_deg"))
+            # Only a ``_deg`` key stored in a differently named (``_rad``) field is
+            # converted; a field that is itself ``_deg`` (latitude) keeps degrees.
+            is_deg = key.endswith("_deg") and key != f.name
+            values[f.name] = _convert(data[key], spec, where, is_deg)
         elif f.default is MISSING:
             raise ConfigError(f"{source}: missing key '{key}' ({spec['doc']})")
     unknown = sorted(str(k) for k in data if k not in known)
@@ -428,10 +443,16 @@ def load_mission_config(path: Path) -> MissionConfig:
     )
 
 
-def load_vehicle_or_mission(path: Path) -> VehicleConfig:
-    """Accept either a ``vehicle.yaml`` or a mission file that names one."""
+def load_vehicle_or_mission_config(path: Path) -> VehicleConfig | MissionConfig:
+    """Read a ``vehicle.yaml`` or, when the file names a vehicle file, a whole mission."""
     path = Path(path)
     data = _read_yaml(path)
     if "vehicle" in data and isinstance(data.get("vehicle"), str):
-        return load_mission_config(path).vehicle
+        return load_mission_config(path)
     return build(VehicleConfig, data, str(path))
+
+
+def load_vehicle_or_mission(path: Path) -> VehicleConfig:
+    """Accept either a ``vehicle.yaml`` or a mission file that names one."""
+    loaded = load_vehicle_or_mission_config(path)
+    return loaded.vehicle if isinstance(loaded, MissionConfig) else loaded

@@ -21,7 +21,9 @@ def wrap_pi(angle_rad: float) -> float:
     wrapped = math.fmod(angle_rad + math.pi, 2 * math.pi)
     if wrapped < 0:
         wrapped += 2 * math.pi
-    return wrapped - math.pi
+    result = wrapped - math.pi
+    # Just below -pi, fmod leaves -tiny and adding 2 pi rounds to 2 pi: that is -pi.
+    return -math.pi if result >= math.pi else result
 
 
 @dataclass(frozen=True, slots=True)

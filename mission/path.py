@@ -18,7 +18,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from mission.errors import InputError
+from mission.errors import InputError, one_line
 
 HEADER = ("x", "y", "z", "yaw", "hold_s", "capture")
 _MAX_HOLD_S = 3600.0
@@ -37,6 +37,7 @@ class PathRow:
 
     @property
     def position_m(self) -> tuple[float, float, float]:
+        """``(x_m, y_m, z_m)``."""
         return (self.x_m, self.y_m, self.z_m)
 
 
@@ -53,13 +54,21 @@ class MissionPath:
         return tuple(i for i, row in enumerate(self.rows) if row.capture)
 
 
+_SHOWN_CHARS = 40  # of a bad field in a message, so a message stays one short line
+
+
+def _shown(text: str) -> str:
+    text = text.strip()
+    return repr(text) if len(text) <= _SHOWN_CHARS else repr(text[:_SHOWN_CHARS]) + "..."
+
+
 def _number(text: str, where: str, column: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise InputError(f"{where}, column '{column}': not a number: {text.strip()!r}") from None
+        raise InputError(f"{where}, column '{column}': not a number: {_shown(text)}") from None
     if not math.isfinite(value):
-        raise InputError(f"{where}, column '{column}': must be finite, got {text.strip()!r}")
+        raise InputError(f"{where}, column '{column}': must be finite, got {_shown(text)}")
     return value
 
 
@@ -83,12 +92,15 @@ def _read_text(path: Path) -> str:
 
 def _lines(text: str) -> Iterable[tuple[int, list[str]]]:
     """Yield (line number, fields) for each non-blank line."""
+    reader = csv.reader(io.StringIO(text))
     try:
-        for number, fields in enumerate(csv.reader(io.StringIO(text)), start=1):
+        for fields in reader:
+            # line_num counts physical lines, so a quoted field spanning lines keeps the
+            # count right (the record is named by its last line).
             if fields and any(f.strip() for f in fields):
-                yield number, fields
+                yield reader.line_num, fields
     except csv.Error as error:
-        raise InputError(f"malformed CSV: {error}") from None
+        raise InputError(f"line {reader.line_num}: malformed CSV: {error}") from None
 
 
 def parse_path_csv(text: str, source: str) -> MissionPath:
@@ -105,7 +117,7 @@ def parse_path_csv(text: str, source: str) -> MissionPath:
             names = tuple(f.strip() for f in fields)
             if names != HEADER:
                 raise InputError(f"{where}: expected the header {','.join(HEADER)}, got "
-                                 f"{','.join(names)[:80]}")
+                                 f"{one_line(','.join(names))[:80]}")
             header_seen = True
             continue
         x, y, z, yaw, hold, capture = _parse_row(fields, where, HEADER)
