@@ -1,0 +1,846 @@
+"""The mission: connect, take off, fly the rows, photograph, come back, land.
+
+Sequence (issue 5; notes sections 1, 2, 8, 9):
+
+1. Open the link and send a GCS heartbeat at 1 Hz from the start (ArduPilot sends
+   STATUSTEXT only to a GCS it has heard). Wait for the vehicle's heartbeat
+   (``connect_timeout_s``, wall clock: the vehicle's clock is unknown until it speaks),
+   bind to its system and components, tell PX4 from ArduPilot by ``autopilot``.
+2. Ask for telemetry with SET_MESSAGE_INTERVAL; wait for the local position.
+3. Pre-flight: the mission's duration against ``battery_budget_s``, the battery above
+   ``battery_min_percent``, a valid position estimate (STATUSTEXT reasons reported).
+4. Take off to the first row.
+   - PX4: stream setpoints at the take-off point, switch to OFFBOARD, arm, then climb
+     by moving the setpoint. This keeps one mode for the whole flight, the climb obeys
+     our speed limits and ends exactly at the first row, and there is no AUTO.TAKEOFF to
+     OFFBOARD hand-over (MIS_TAKEOFF_ALT would rarely match the first row's height).
+     It is also what PX4's own offboard examples do (stream, switch, arm).
+   - ArduPilot: GUIDED, arm, NAV_TAKEOFF to the first row's height (a position target
+     would replace the takeoff), then stream setpoints from the reached pose.
+5. Fly the rows: the setpoint moves along each segment (``mission.trajectory``); at a
+   capture row wait until settled (position, speed and yaw from telemetry), hover
+   ``hold_s``, trigger, confirm, log, continue.
+6. Return to the start and land (or hover there: ``end_action``).
+
+On a failure the vehicle is left in a safe state: holding and then landing when in
+the air, disarmed when on the ground. Ctrl-C holds and then lands; a second Ctrl-C
+lands at once. Library code: it never prints (the ``Reporter`` does) and never exits.
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import math
+import os
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+from link import autopilots, wire
+from link.autopilots import Flavour
+from link.camera import CameraClient, Confirmation
+from link.commands import CommandDenied, Commander, LinkTimeout, params
+from link.flight_log import FlightLog
+from link.offboard import SetpointStream
+from link.telemetry import STREAM_RATES_HZ, Telemetry, VehicleState
+from mission.config import VehicleConfig
+from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
+from mission.path import MissionPath, PathRow
+from mission.trajectory import plan_timing, segment_motion
+
+PRESTREAM_S = 1.0
+"""Setpoints stream this long (>= 20 samples at 20 Hz) before OFFBOARD is requested."""
+MODE_CONFIRM_S = 3.0
+"""The heartbeat must show a commanded mode within this (MAVSDK's offboard rule)."""
+CAMERA_DISCOVERY_S = 2.0
+"""Listen this long after connecting for a camera component's heartbeat."""
+SETTLE_TIMEOUT_S = 20.0
+"""A capture row whose pose is not held within this is recorded as missing."""
+HOLD_SETTLE_S = 5.0
+"""After Ctrl-C or a failure, hover at most this long before landing."""
+LAND_SPEED_M_S = 0.3
+"""Slowest descent we expect from the autopilot's land mode (for the landing deadline)."""
+LAND_MARGIN_S = 20.0
+"""Landing deadline on top of height / LAND_SPEED_M_S (touchdown detection, disarm)."""
+TAKEOFF_MARGIN_S = 15.0
+"""Take-off deadline on top of height / max_speed_v_m_s."""
+ARM_RETRY_S = 1.0
+"""Pause between arming attempts while the vehicle refuses (position not ready...)."""
+HEARTBEAT_PERIOD_S = 1.0
+"""Our GCS heartbeat period."""
+
+
+class Outcome(enum.Enum):
+    """How a flight ended."""
+
+    COMPLETED = "completed"  # every capture confirmed, vehicle landed (or hovering)
+    INCOMPLETE = "incomplete"  # flew, but some captures are missing
+    REFUSED = "refused"  # the vehicle refused or failed a command or check
+    LINK_LOST = "link_lost"  # the vehicle went silent
+    INTERRUPTED = "interrupted"  # Ctrl-C
+
+
+@dataclass(frozen=True, slots=True)
+class CaptureRecord:
+    """One confirmed image: where it was planned and where the vehicle was."""
+
+    index: int  # position among the path's captures (tour order), from 0
+    row: int
+    planned: CloudPose
+    actual: CloudPose | None
+    position_error_m: float | None
+    yaw_error_rad: float | None
+    time_s: float
+    image_index: int
+    attempts: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissingCapture:
+    """A capture that could not be taken."""
+
+    index: int
+    row: int
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class FlightResult:
+    """What the flight did; the CLI turns it into a summary and an exit code."""
+
+    outcome: Outcome
+    message: str
+    captures: tuple[CaptureRecord, ...]
+    missing: tuple[MissingCapture, ...]
+    planned_captures: int
+    skipped_captures: int  # already done in an earlier session (--resume)
+    track: tuple[CloudPose, ...]
+    vehicle_left: str  # "landed", "hovering", "holding", "unknown" or "on the ground"
+    autopilot: str
+    flight_time_s: float
+
+
+class Reporter(Protocol):
+    """Where the flight tells a human what is happening (the CLI's progress display)."""
+
+    def update(self, **fields: object) -> None: ...
+
+    def note(self, text: str, severity: int = 6) -> None: ...
+
+
+class _SilentReporter:
+    def update(self, **fields: object) -> None:
+        pass
+
+    def note(self, text: str, severity: int = 6) -> None:
+        pass
+
+
+class _Abort(Exception):
+    """End the mission: ``outcome`` and a one-line message."""
+
+    def __init__(self, outcome: Outcome, message: str) -> None:
+        self.outcome = outcome
+        super().__init__(message)
+
+
+class _LinkLost(Exception):
+    """No vehicle heartbeat for longer than heartbeat_timeout_s."""
+
+
+class _LowBattery(Exception):
+    """Battery below battery_min_percent, or battery_budget_s of flight used."""
+
+
+@dataclass(frozen=True, slots=True)
+class FlightOptions:
+    """How to fly: the link, where to log, which captures are already done."""
+
+    connection: str
+    log_dir: Path
+    done_rows: frozenset[int] = frozenset()
+    signing_key: bytes | None = None
+    session_info: dict = field(default_factory=dict)
+
+
+def path_digest(path: MissionPath) -> str:
+    """sha256 of the path's rows (to match a resumed log to its path)."""
+    text = "\n".join(f"{r.x_m:.4f},{r.y_m:.4f},{r.z_m:.4f},{r.yaw_rad:.6f},{r.hold_s:.3f},"
+                     f"{int(r.capture)}" for r in path.rows)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _pose_dict(pose: CloudPose | None) -> dict | None:
+    if pose is None:
+        return None
+    return {"x_m": round(pose.x_m, 4), "y_m": round(pose.y_m, 4), "z_m": round(pose.z_m, 4),
+            "yaw_rad": round(pose.yaw_rad, 5)}
+
+
+def _row_pose(row: PathRow) -> CloudPose:
+    return CloudPose(row.x_m, row.y_m, row.z_m, row.yaw_rad)
+
+
+def _via(pose: CloudPose) -> PathRow:
+    return PathRow(pose.x_m, pose.y_m, pose.z_m, pose.yaw_rad, 0.0, False)
+
+
+def _distance_m(a: NedSetpoint, b: NedSetpoint) -> float:
+    return math.sqrt((a.north_m - b.north_m) ** 2 + (a.east_m - b.east_m) ** 2
+                     + (a.down_m - b.down_m) ** 2)
+
+
+def _cpu_s() -> float:
+    """CPU seconds (user + system) this process has used."""
+    times = os.times()
+    return times.user + times.system
+
+
+class Flight:
+    """One session of flying ``path`` with ``vehicle`` limits over ``options.connection``."""
+
+    def __init__(self, path: MissionPath, vehicle: VehicleConfig, options: FlightOptions,
+                 reporter: Reporter | None = None) -> None:
+        self.path = path
+        self.vehicle = vehicle
+        self.options = options
+        self.reporter = reporter or _SilentReporter()
+        first = path.rows[0]
+        self.alignment = Alignment.for_path(first.position_m, vehicle.takeoff_height_m,
+                                            vehicle.origin_m, vehicle.heading_rad)
+        self._capture_rows = path.captures
+        self._captures: list[CaptureRecord] = []
+        self._missing: list[MissingCapture] = []
+        self._flavour: Flavour | None = None
+        self._airborne = False
+        self._armed_by_us = False
+        self._flight_start_s: float | None = None
+        self._check_battery = False
+        self._in_control = False  # we expect the vehicle in its control mode
+        self._reached_row = 0
+        self._stop_heartbeat = threading.Event()
+        self._vehicle_left = "on the ground"
+        self._texts: list[str] = []
+
+    # ================================================================== entry point
+
+    def run(self) -> FlightResult:
+        """Fly the mission; always returns (Ctrl-C included), never raises for the vehicle."""
+        log = FlightLog(self.options.log_dir)
+        self.log = log
+        link = wire.Wire(self.options.connection, log.tlog_path,
+                         signing_key=self.options.signing_key)
+        self.link = link
+        self.telemetry = Telemetry(link)
+        self.clock = self.telemetry.clock
+        self.commander = Commander(link, self.clock, self.vehicle.command_timeout_s,
+                                   self.vehicle.command_retries)
+        self.stream = SetpointStream(link, self.clock, self.vehicle.setpoint_rate_hz)
+        skipped = len([r for r in self._capture_rows if r in self.options.done_rows])
+        log.event("session_start", path=self.path.source, path_sha256=path_digest(self.path),
+                  rows=len(self.path.rows), captures=len(self._capture_rows),
+                  already_done=sorted(self.options.done_rows), link=self.options.connection,
+                  **self.options.session_info)
+        heartbeat = threading.Thread(target=self._heartbeat_loop, name="gcs-heartbeat",
+                                     daemon=True)
+        outcome, message = Outcome.COMPLETED, "mission complete"
+        cpu_start = _cpu_s()
+        link.start()
+        heartbeat.start()
+        try:
+            try:
+                self._connect()
+                self._preflight()
+                self._take_off()
+                self._fly_rows()
+                self._finish()
+                outcome, message = self._final_outcome()
+            except KeyboardInterrupt:
+                outcome, message = Outcome.INTERRUPTED, "interrupted (Ctrl-C)"
+                self._note("interrupted: holding, then landing (Ctrl-C again to land now)")
+                log.event("interrupted", time_s=self.clock.now_s())
+                self._safe_stop(hold_first=True)
+            except _LowBattery as why:
+                outcome, message = Outcome.INCOMPLETE, f"battery low: {why}; returned and landed"
+                self._return_and_land()
+            except _LinkLost:
+                outcome = Outcome.LINK_LOST
+                message = (f"link lost: no heartbeat for {self.vehicle.heartbeat_timeout_s:g} s"
+                           + ("; the vehicle's own failsafe is in charge" if self._airborne
+                              else ""))
+                self._vehicle_left = "unknown"
+            except (CommandDenied, LinkTimeout, _Abort) as error:
+                outcome = getattr(error, "outcome", Outcome.REFUSED)
+                if isinstance(error, LinkTimeout):
+                    outcome = Outcome.LINK_LOST if self._never_heard() else Outcome.REFUSED
+                message = str(error)
+                if outcome is not Outcome.LINK_LOST:
+                    self._safe_stop(hold_first=True)
+        except KeyboardInterrupt:
+            outcome, message = Outcome.INTERRUPTED, "interrupted (Ctrl-C) twice"
+        finally:
+            self._drain_changes()
+            self.stream.stop()
+            self._stop_heartbeat.set()
+            heartbeat.join(timeout=2.0)
+            flight_time = (0.0 if self._flight_start_s is None
+                           else self.clock.now_s() - self._flight_start_s)
+            result = FlightResult(
+                outcome=outcome, message=message, captures=tuple(self._captures),
+                missing=tuple(self._missing), planned_captures=len(self._capture_rows),
+                skipped_captures=skipped, track=tuple(
+                    self.alignment.to_cloud(p) for _, p in self.telemetry.track()),
+                vehicle_left=self._vehicle_left,
+                autopilot=self._flavour.name if self._flavour else "unknown",
+                flight_time_s=flight_time)
+            log.event("session_end", outcome=outcome.value, message=message,
+                      captures=len(self._captures), missing=[m.row for m in self._missing],
+                      vehicle_left=self._vehicle_left,
+                      wire={"received": link.stats.received, "sent": link.stats.sent,
+                            "bad_data": link.stats.bad_data, "foreign": link.stats.foreign},
+                      setpoints_sent=self.stream.sent,
+                      client_cpu_s=round(_cpu_s() - cpu_start, 3))
+            link.close()
+            log.close()
+        return result
+
+    def _final_outcome(self) -> tuple[Outcome, str]:
+        todo = len(self._capture_rows) - len(self.options.done_rows & set(self._capture_rows))
+        if self._missing:
+            return (Outcome.INCOMPLETE, f"{len(self._captures)} of {todo} captures confirmed; "
+                    f"missing at rows {', '.join(str(m.row) for m in self._missing)}")
+        return Outcome.COMPLETED, f"all {todo} captures confirmed"
+
+    def _never_heard(self) -> bool:
+        return self.telemetry.state().heartbeat_s is None
+
+    # ================================================================== housekeeping
+
+    def _heartbeat_loop(self) -> None:
+        while not self._stop_heartbeat.is_set():
+            self.link.send_heartbeat()
+            self._stop_heartbeat.wait(self.clock.wall_for(HEARTBEAT_PERIOD_S))
+
+    def _note(self, text: str, severity: int = 6) -> None:
+        self.reporter.note(text, severity)
+
+    def _drain_changes(self) -> None:
+        flavour = self._flavour
+        for change in self.telemetry.drain_changes():
+            if change.kind == "mode":
+                name = flavour.mode_name(change.value) if flavour else str(change.value)
+                self.log.event("mode", mode=name, time_s=change.time_s)
+                self.reporter.update(mode=name)
+            elif change.kind == "armed":
+                self.log.event("armed" if change.value else "disarmed", time_s=change.time_s)
+            elif change.kind == "landed":
+                self.log.event("landed_state", state=change.value, time_s=change.time_s)
+            elif change.kind == "estimate":
+                self.log.event("position_estimate", valid=change.value, time_s=change.time_s)
+                if not change.value:
+                    self._note("vehicle: position estimate invalid", 2)
+            elif change.kind == "text":
+                self._texts.append(str(change.value))
+                self.log.event("statustext", text=change.value, severity=change.severity,
+                               time_s=change.time_s)
+                self._note(f"vehicle: {change.value}", change.severity or 6)
+
+    def _poll(self) -> None:
+        """Runs inside every wait: log changes, watch the link, the battery and the mode."""
+        self._drain_changes()
+        state = self.telemetry.state()
+        age = self.telemetry.heartbeat_age_s()
+        if age is not None and age > self.vehicle.heartbeat_timeout_s:
+            raise _LinkLost()
+        if self._check_battery:
+            pct = state.battery_percent
+            if pct is not None and pct < self.vehicle.battery_min_percent:
+                raise _LowBattery(f"{pct:.0f} % < {self.vehicle.battery_min_percent:g} %")
+            if (self._flight_start_s is not None and self.clock.now_s() - self._flight_start_s
+                    > self.vehicle.battery_budget_s):
+                raise _LowBattery(f"flight time budget of {self.vehicle.battery_budget_s:g} s "
+                                  "used")
+        if self._in_control and self._flavour is not None and not self._flavour.in_mode(
+                state.custom_mode, self._flavour.control_mode):
+            name = self._flavour.mode_name(state.custom_mode)
+            raise _Abort(Outcome.REFUSED, f"the vehicle left {self._flavour.control_mode} "
+                                          f"for {name} (its failsafe or a pilot took over)")
+        self._report_progress(state)
+
+    def _report_progress(self, state: VehicleState) -> None:
+        target = self.stream.current()
+        distance = None
+        if target is not None and state.pose is not None:
+            distance = _distance_m(target, state.pose)
+        self.reporter.update(battery_percent=state.battery_percent, distance_m=distance,
+                             mode=(self._flavour.mode_name(state.custom_mode)
+                                   if self._flavour else None))
+
+    def _wait(self, predicate: Callable[[VehicleState], bool], timeout_s: float
+              ) -> VehicleState | None:
+        return self.telemetry.wait_for(predicate, timeout_s, poll=self._poll)
+
+    def _pause(self, duration_s: float) -> None:
+        """Wait ``duration_s`` of the vehicle's clock, still watching everything."""
+        self.telemetry.wait_for(lambda _s: False, duration_s, poll=self._poll)
+
+    # ================================================================== connecting
+
+    def _connect(self) -> None:
+        v = self.vehicle
+        self.reporter.update(phase="connecting")
+        deadline = self.clock.deadline(v.connect_timeout_s)  # wall clock: see docstring
+        beat: wire.Heartbeat | None = None
+        while beat is None:
+            for hb in self.telemetry.heartbeats().values():
+                if hb.is_vehicle:
+                    beat = hb
+                    break
+            if beat is None:
+                if deadline.expired():
+                    raise _Abort(Outcome.LINK_LOST,
+                                 f"no vehicle heartbeat on {self.options.connection} within "
+                                 f"{v.connect_timeout_s:g} s (is the vehicle on, and the "
+                                 "connection string right?)")
+                self.clock.sleep(0.02)
+        flavour = autopilots.flavour_for(beat.autopilot)
+        if flavour is None:
+            raise _Abort(Outcome.REFUSED, f"system {beat.system_id} is neither PX4 nor "
+                                          "ArduPilot; fly-mission flies only those")
+        self._flavour = flavour
+        self.link.bind(beat.system_id, frozenset({beat.component_id})
+                       | wire.CAMERA_COMPONENT_IDS)
+        self.telemetry._autopilot_component = beat.component_id
+        self.log.event("connected", system_id=beat.system_id, component_id=beat.component_id,
+                       autopilot=flavour.name)
+        self._note(f"connected to system {beat.system_id} ({flavour.name})")
+        self.reporter.update(phase="telemetry", autopilot=flavour.name)
+        self._request_streams()
+        got = self._wait(lambda s: s.time_boot_s is not None and self.clock.settled,
+                         v.connect_timeout_s)
+        if got is None:
+            self.log.event("no_vehicle_clock", note="no time_boot_ms received; timing on the "
+                                                    "wall clock")
+        self._pause(min(CAMERA_DISCOVERY_S, v.connect_timeout_s))
+        cameras = sorted(c for (sysid, c), hb in self.telemetry.heartbeats().items()
+                         if sysid == beat.system_id and hb.is_camera)
+        if cameras and not flavour.camera_on_autopilot:
+            camera_component = cameras[0]
+        else:
+            camera_component = beat.component_id
+        self.camera = CameraClient(self.link, self.commander, self.clock,
+                                   component_id=camera_component,
+                                   on_autopilot=camera_component == beat.component_id,
+                                   timeout_s=v.capture_timeout_s, retries=v.capture_retries)
+        self.log.event("camera", component_id=camera_component,
+                       kind="camera component" if camera_component != beat.component_id
+                       else "autopilot camera")
+
+    def _request_streams(self) -> None:
+        streams = dict(STREAM_RATES_HZ)
+        if self._flavour is autopilots.PX4:
+            streams[wire.Stream.ESTIMATOR_STATUS] = 2.0
+        else:
+            streams[wire.Stream.EKF_STATUS] = 2.0
+        for stream, rate in streams.items():
+            try:
+                self.commander.send(wire.Command.SET_MESSAGE_INTERVAL,
+                                    params(int(stream), 1e6 / rate))
+            except CommandDenied as error:
+                self.log.event("stream_refused", stream=stream.name, result=error.result.name)
+            except LinkTimeout:
+                self.log.event("stream_unanswered", stream=stream.name)
+
+    # ================================================================== pre-flight
+
+    def _preflight(self) -> None:
+        v = self.vehicle
+        self.reporter.update(phase="pre-flight")
+        timing = plan_timing(self.path, v)
+        climb_s = v.takeoff_height_m / v.max_speed_v_m_s
+        needed_s = timing.duration_s + 2 * climb_s
+        self.log.event("preflight", mission_s=round(timing.duration_s, 2),
+                       budget_s=v.battery_budget_s)
+        if needed_s > v.battery_budget_s:
+            raise _Abort(Outcome.REFUSED, f"the mission needs about {needed_s:.0f} s of flight, "
+                                          f"more than battery_budget_s = "
+                                          f"{v.battery_budget_s:g} s")
+        state = self.telemetry.state()
+        if state.battery_percent is not None and state.battery_percent < v.battery_min_percent:
+            raise _Abort(Outcome.REFUSED, f"battery at {state.battery_percent:.0f} %, below "
+                                          f"battery_min_percent = {v.battery_min_percent:g} %")
+        if state.armed:
+            raise _Abort(Outcome.REFUSED, "the vehicle is already armed; land and disarm it "
+                                          "before starting a mission")
+        if not self.telemetry.position_valid():
+            self._note("waiting for the vehicle's position estimate")
+            got = self._wait(lambda s: self.telemetry.position_valid(s), v.arm_timeout_s)
+            if got is None:
+                self._probe_arming()
+        self.log.event("preflight_ok", battery_percent=state.battery_percent)
+
+    # ================================================================== take-off
+
+    def _ground_pose(self) -> NedSetpoint:
+        state = self.telemetry.state()
+        if state.pose is None:
+            raise _Abort(Outcome.REFUSED, "no local position")
+        return state.pose
+
+    def _arm(self) -> None:
+        """Arm, retrying refusals until ``arm_timeout_s``; the reasons are reported."""
+        v = self.vehicle
+        deadline = self.clock.deadline(v.arm_timeout_s)
+        while True:
+            try:
+                self.commander.send(wire.Command.ARM_DISARM, autopilots.arm_params(True),
+                                    retry_rejected=False)
+                break
+            except CommandDenied as error:
+                self._poll()
+                if error.result is wire.Result.UNSUPPORTED or deadline.expired():
+                    texts = self._recent_texts()
+                    reasons = f"; vehicle says: {texts}" if texts else ""
+                    raise CommandDenied(wire.Command.ARM_DISARM, error.result,
+                                        f"still refused after {v.arm_timeout_s:g} s"
+                                        f"{reasons}") from None
+                self._pause(ARM_RETRY_S)
+        self._armed_by_us = True
+        self._wait(lambda s: s.armed, MODE_CONFIRM_S)
+        self.log.event("armed_by_client", time_s=self.clock.now_s())
+
+    def _probe_arming(self) -> None:
+        """No position estimate in time: ask the vehicle once, to report *its* reasons."""
+        v = self.vehicle
+        why = f"no valid position estimate within arm_timeout_s = {v.arm_timeout_s:g} s"
+        try:
+            self.commander.send(wire.Command.ARM_DISARM, autopilots.arm_params(True),
+                                retry_rejected=False)
+        except CommandDenied as error:
+            self._pause(min(ARM_RETRY_S, v.command_timeout_s))  # let its STATUSTEXT arrive
+            texts = self._recent_texts()
+            raise CommandDenied(wire.Command.ARM_DISARM, error.result,
+                                why + (f"; vehicle says: {texts}" if texts else "")) from None
+        # it would arm without a position: we will not fly like that
+        self.commander.send(wire.Command.ARM_DISARM, autopilots.arm_params(False))
+        raise _Abort(Outcome.REFUSED, why)
+
+    def _recent_texts(self) -> str:
+        """The vehicle's last warnings, from the log records of this session."""
+        return "; ".join(dict.fromkeys(self._texts[-3:]))
+
+    def _set_mode(self, name: str) -> None:
+        flavour = self._flavour
+        state = self.telemetry.state()
+        flavour.set_mode(self.commander, name, state.armed)
+        got = self._wait(lambda s: flavour.in_mode(s.custom_mode, name), MODE_CONFIRM_S)
+        if got is None:
+            raise _Abort(Outcome.REFUSED, f"the vehicle accepted {name} but its heartbeat "
+                                          f"does not show it after {MODE_CONFIRM_S:g} s")
+
+    def _take_off(self) -> None:
+        v = self.vehicle
+        flavour = self._flavour
+        ground = self._ground_pose()
+        first = self.path.rows[0]
+        first_ned = self.alignment.to_ned(_row_pose(first))
+        self.reporter.update(phase="take-off")
+        if flavour.stream_before_control:
+            self.stream.hold(ground)
+            self.stream.start()
+            self._pause(PRESTREAM_S)
+            self._set_mode(flavour.control_mode)
+            self._arm()
+            self._airborne = True
+            self._in_control = True
+            self._flight_start_s = self.clock.now_s()
+            ground_cloud = self.alignment.to_cloud(ground)
+            above = CloudPose(ground_cloud.x_m, ground_cloud.y_m, first.z_m,
+                              ground_cloud.yaw_rad)
+            self._move(_via(ground_cloud), _via(above))
+            self._move(_via(above), first)
+        else:
+            self._set_mode(flavour.control_mode)
+            self._arm()
+            height = ground.down_m - first_ned.down_m
+            self.commander.send(wire.Command.NAV_TAKEOFF, autopilots.takeoff_params(height))
+            self._airborne = True
+            self._flight_start_s = self.clock.now_s()
+            self.log.event("takeoff", height_m=round(height, 3), time_s=self.clock.now_s())
+            target_down = first_ned.down_m
+            climb = self._wait(
+                lambda s: s.pose is not None
+                and abs(s.pose.down_m - target_down) < v.settle_position_m,
+                height / v.max_speed_v_m_s + TAKEOFF_MARGIN_S)
+            if climb is None:
+                raise _Abort(Outcome.REFUSED, f"take-off did not reach {height:.2f} m")
+            reached = self.telemetry.state().pose
+            self.stream.hold(NedSetpoint(reached.north_m, reached.east_m, target_down,
+                                         reached.yaw_rad))
+            self.stream.start()
+            self._in_control = True
+            self._move(_via(self.alignment.to_cloud(self.stream.current())), first)
+        self._check_battery = True
+        self.log.event("takeoff_done", time_s=self.clock.now_s())
+
+    # ================================================================== the rows
+
+    def _move(self, a: PathRow, b: PathRow) -> None:
+        """Move the setpoint from ``a`` to ``b`` within the limits; return on arrival."""
+        motion = segment_motion(a, b, self.vehicle)
+        align = self.alignment
+        start = self.stream.follow(lambda t: align.to_ned(motion.at(t)[0]))
+        end_s = start + motion.duration_s
+        self._wait(lambda _s: self.clock.now_s() >= end_s, motion.duration_s + 1.0)
+
+    def _fly_rows(self) -> None:
+        rows = self.path.rows
+        todo = [r for r in self._capture_rows if r not in self.options.done_rows]
+        last_needed = todo[-1] if todo else 0
+        self.reporter.update(phase="mission", waypoints=len(rows), captures_total=len(todo),
+                             captures_done=0)
+        resume_from: PathRow | None = None
+        i = 0
+        while i <= last_needed:
+            try:
+                if i > 0 or resume_from is not None:
+                    self.reporter.update(waypoint=i + 1)
+                    self._move(resume_from or rows[i - 1], rows[i])
+                    resume_from = None
+                self._reached_row = i
+                self.log.event("waypoint", row=i, time_s=self.clock.now_s())
+                if rows[i].capture and i not in self.options.done_rows:
+                    self._capture_at(i)
+                    self.reporter.update(captures_done=len(self._captures))
+                i += 1
+            except _LinkLost:
+                resume_from = self._recover_link(i)
+
+    def _recover_link(self, row_index: int) -> PathRow:
+        """Wait for the vehicle to come back, take control again, return where it is.
+
+        The vehicle meanwhile follows its own failsafe (PX4: Hold after COM_OF_LOSS_T,
+        ArduPilot: holds the GUIDED target, then its GCS failsafe). After
+        ``link_loss_abort_s`` without a heartbeat we stop trying: by then the vehicle's
+        failsafe has landed it.
+        """
+        v = self.vehicle
+        self._in_control = False
+        lost_at = self.clock.now_s()
+        self.log.event("link_lost", row=row_index, time_s=lost_at)
+        self._note(f"link lost near row {row_index}: no heartbeat for "
+                   f"{v.heartbeat_timeout_s:g} s; still trying", 3)
+        self.reporter.update(phase="link lost")
+        back = self.telemetry.wait_for(
+            lambda _s: (self.telemetry.heartbeat_age_s() or 0.0) < v.heartbeat_timeout_s / 2,
+            v.link_loss_abort_s, poll=self._drain_changes)
+        if back is None:
+            self._vehicle_left = "unknown (its failsafe lands it)"
+            raise _Abort(Outcome.LINK_LOST,
+                         f"link lost for more than link_loss_abort_s = {v.link_loss_abort_s:g} s"
+                         "; the vehicle's own failsafe has landed it (or is landing it)")
+        self.log.event("link_restored", time_s=self.clock.now_s(),
+                       outage_s=round(self.clock.now_s() - lost_at, 3))
+        # fresh telemetry after the outage before judging the vehicle's state
+        since = self.clock.now_s()
+        state = self.telemetry.wait_for(
+            lambda s: s.position_time_s is not None and s.position_time_s >= since,
+            max(v.heartbeat_timeout_s, 1.0), poll=self._drain_changes) or self.telemetry.state()
+        if not state.armed or state.landed is wire.Landed.ON_GROUND or state.pose is None:
+            self._airborne = state.armed
+            self._vehicle_left = "landed (its failsafe)" if not state.armed else "on the ground"
+            raise _Abort(Outcome.LINK_LOST, "link restored, but the vehicle's failsafe has "
+                                            "already landed it")
+        if state.landed is wire.Landed.LANDING:
+            raise _Abort(Outcome.LINK_LOST, "link restored while the vehicle's failsafe is "
+                                            "landing it; not interfering")
+        self._note("link restored: taking control again", 5)
+        self.stream.hold(state.pose)
+        if not self.stream.running:
+            self.stream.start()
+        if not self._flavour.in_mode(state.custom_mode, self._flavour.control_mode):
+            self._pause(PRESTREAM_S)
+            self._set_mode(self._flavour.control_mode)
+        self._in_control = True
+        self.log.event("control_regained", row=row_index, time_s=self.clock.now_s())
+        self.reporter.update(phase="mission")
+        return _via(self.alignment.to_cloud(state.pose))
+
+    def _settled(self, target: NedSetpoint, s: VehicleState, since_s: float) -> bool:
+        v = self.vehicle
+        if s.pose is None or s.position_time_s is None or s.position_time_s < since_s:
+            return False
+        speed = s.speed_m_s
+        return (_distance_m(s.pose, target) < v.settle_position_m
+                and speed is not None and speed < v.settle_speed_m_s
+                and abs(wrap_pi(s.pose.yaw_rad - target.yaw_rad)) < v.settle_yaw_rad)
+
+    def _capture_at(self, row_index: int) -> None:
+        v = self.vehicle
+        row = self.path.rows[row_index]
+        k = self._capture_rows.index(row_index)
+        target = self.alignment.to_ned(_row_pose(row))
+        self.stream.hold(target)
+        since = self.clock.now_s()
+        settled = self._wait(lambda s: self._settled(target, s, since), SETTLE_TIMEOUT_S)
+        if settled is None:
+            self._record_missing(k, row_index, f"did not settle within {SETTLE_TIMEOUT_S:g} s")
+            return
+        self._pause(row.hold_s if row.hold_s > 0 else v.hold_s)
+        state = self.telemetry.state()
+        result = self.camera.capture()
+        if not isinstance(result, Confirmation):
+            self._poll()  # a link lost meanwhile: retried at this row once it is back
+            self._record_missing(k, row_index, result.reason)
+            return
+        planned = _row_pose(row)
+        actual = self.alignment.to_cloud(state.pose) if state.pose is not None else None
+        pos_err = yaw_err = None
+        if actual is not None:
+            pos_err = math.dist((planned.x_m, planned.y_m, planned.z_m),
+                                (actual.x_m, actual.y_m, actual.z_m))
+            yaw_err = abs(wrap_pi(actual.yaw_rad - planned.yaw_rad))
+        record = CaptureRecord(index=k, row=row_index, planned=planned, actual=actual,
+                               position_error_m=pos_err, yaw_error_rad=yaw_err,
+                               time_s=state.time_boot_s or self.clock.now_s(),
+                               image_index=result.image_index, attempts=result.attempts)
+        self._captures.append(record)
+        self.log.event("capture", index=k, row=row_index, image_index=result.image_index,
+                       planned=_pose_dict(planned), actual=_pose_dict(actual),
+                       position_error_m=None if pos_err is None else round(pos_err, 4),
+                       yaw_error_rad=None if yaw_err is None else round(yaw_err, 5),
+                       time_s=round(record.time_s, 3), confirmed_s=round(result.time_s, 3),
+                       attempts=result.attempts, confirmation=result.source)
+
+    def _record_missing(self, k: int, row_index: int, reason: str) -> None:
+        self._missing.append(MissingCapture(k, row_index, reason))
+        self.log.event("capture_missing", index=k, row=row_index, reason=reason,
+                       time_s=self.clock.now_s())
+        self._note(f"capture {k + 1} (row {row_index}) missing: {reason}", 4)
+        if self.vehicle.on_missing_capture == "abort":
+            raise _Abort(Outcome.INCOMPLETE, f"capture {k + 1} (row {row_index}) missing "
+                                             f"({reason}); on_missing_capture is abort")
+
+    # ================================================================== ending
+
+    def _return_to_start(self) -> None:
+        here = self.stream.current()
+        first = self.path.rows[0]
+        if here is None:
+            return
+        here_cloud = self.alignment.to_cloud(here)
+        if _distance_m(here, self.alignment.to_ned(_row_pose(first))) > 1e-3 or \
+                abs(wrap_pi(here_cloud.yaw_rad - first.yaw_rad)) > 1e-3:
+            self.reporter.update(phase="return")
+            self._move(_via(here_cloud), first)
+
+    def _finish(self) -> None:
+        self._return_to_start()
+        if self.vehicle.end_action == "hover":
+            self._set_mode_quietly(self._flavour.hold_mode)
+            self._vehicle_left = "hovering"
+            self.log.event("hovering", time_s=self.clock.now_s())
+            return
+        self._land()
+
+    def _land(self) -> None:
+        flavour = self._flavour
+        self.reporter.update(phase="landing")
+        self._in_control = False
+        self._check_battery = False
+        state = self.telemetry.state()
+        height = 0.0 if state.pose is None else max(0.0, -state.pose.down_m)
+        flavour.set_mode(self.commander, flavour.land_mode, state.armed)
+        self.log.event("land", time_s=self.clock.now_s())
+        self._wait(lambda s: flavour.in_mode(s.custom_mode, flavour.land_mode) or not s.armed,
+                   MODE_CONFIRM_S)
+        self.stream.stop()
+        done = self._wait(lambda s: not s.armed and s.landed in (wire.Landed.ON_GROUND,
+                                                                  wire.Landed.UNDEFINED),
+                          height / LAND_SPEED_M_S + LAND_MARGIN_S)
+        if done is None:
+            raise _Abort(Outcome.REFUSED, "the vehicle did not land and disarm in time")
+        self._airborne = False
+        self._vehicle_left = "landed"
+        self.log.event("landed", time_s=self.clock.now_s())
+
+    def _set_mode_quietly(self, name: str) -> bool:
+        try:
+            self._set_mode(name)
+            return True
+        except (CommandDenied, LinkTimeout, _Abort) as error:
+            self.log.event("mode_refused", mode=name, reason=str(error))
+            return False
+
+    def _return_and_land(self) -> None:
+        """Low battery: stop capturing, come back to the start, land."""
+        self._check_battery = False
+        self._note("battery low: returning to the start and landing", 3)
+        self.log.event("low_battery", time_s=self.clock.now_s())
+        try:
+            self._return_to_start()
+            self._land()
+        except (CommandDenied, LinkTimeout, _Abort, _LinkLost, _LowBattery) as error:
+            self.log.event("return_failed", reason=str(error))
+            self._safe_stop(hold_first=False)
+
+    def _safe_stop(self, hold_first: bool) -> None:
+        """Leave the vehicle safe: hold then land in the air, disarm on the ground."""
+        self._in_control = False
+        self._check_battery = False
+        state = self.telemetry.state()
+        if self._flavour is None or state.heartbeat_s is None:
+            return
+        if not state.armed:
+            self._vehicle_left = "on the ground"
+            return
+        in_air = state.landed in (wire.Landed.IN_AIR, wire.Landed.TAKEOFF,
+                                  wire.Landed.LANDING) or (
+            state.pose is not None and state.pose.down_m < -0.2)
+        try:
+            if not in_air:
+                try:
+                    self.commander.send(wire.Command.ARM_DISARM, autopilots.arm_params(False))
+                    self._vehicle_left = "on the ground"
+                except (CommandDenied, LinkTimeout) as error:
+                    self.log.event("disarm_refused", reason=str(error))
+                    self._vehicle_left = "on the ground (armed; it disarms itself)"
+                return
+            if hold_first:
+                try:
+                    self._hold_here()
+                except KeyboardInterrupt:
+                    self._note("second Ctrl-C: landing now")
+            self._land()
+        except (CommandDenied, LinkTimeout, _Abort, _LinkLost) as error:
+            self.log.event("safe_stop_failed", reason=str(error))
+            self._vehicle_left = "holding (landing refused)"
+            self._hold_by_mode()
+        except KeyboardInterrupt:
+            self._vehicle_left = "landing"
+            raise
+
+    def _hold_here(self) -> None:
+        state = self.telemetry.state()
+        if self.stream.running and state.pose is not None:
+            self.stream.hold(state.pose)
+            self._vehicle_left = "holding"
+            self.log.event("hold", time_s=self.clock.now_s())
+            target = state.pose
+            self.telemetry.wait_for(
+                lambda s: s.speed_m_s is not None and s.speed_m_s < self.vehicle.settle_speed_m_s
+                and s.pose is not None and _distance_m(s.pose, target) < 1.0, HOLD_SETTLE_S,
+                poll=self._drain_changes)
+        else:
+            self._hold_by_mode()
+
+    def _hold_by_mode(self) -> None:
+        try:
+            self._flavour.set_mode(self.commander, self._flavour.hold_mode,
+                                   self.telemetry.state().armed)
+            self._vehicle_left = "holding"
+        except (CommandDenied, LinkTimeout) as error:
+            self.log.event("hold_refused", reason=str(error))

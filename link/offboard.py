@@ -1,0 +1,116 @@
+"""The setpoint stream: position + yaw targets at a steady rate, in its own thread.
+
+PX4 leaves OFFBOARD when the newest setpoint is older than ``COM_OF_LOSS_T`` (1 s), and
+refuses to enter it until setpoints flow; ArduPilot's GUIDED holds the last position
+target. So the stream runs on its own timer (periods on the vehicle's clock) and never
+waits on the mission: the mission hands it either a fixed target (``hold``) or a
+motion (``follow``: a function of vehicle time since the motion began), and every tick
+sends what that gives *now*. The mission never has to be on time for the vehicle to be
+safe.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+from link import wire
+from link.telemetry import VehicleClockEstimate
+from mission.frames import NedSetpoint
+
+Motion = Callable[[float], NedSetpoint]
+
+
+class SetpointStream:
+    """Sends SET_POSITION_TARGET_LOCAL_NED at ``rate_hz`` (vehicle clock) while started."""
+
+    def __init__(self, link: wire.Wire, clock: VehicleClockEstimate, rate_hz: float) -> None:
+        if not 0 < rate_hz <= 1000:
+            raise ValueError(f"setpoint rate must be in (0, 1000] Hz, got {rate_hz}")
+        self._link = link
+        self._clock = clock
+        self.period_s = 1.0 / rate_hz
+        self._lock = threading.Lock()
+        self._motion: Motion | None = None
+        self._motion_start_s = 0.0
+        self._last: NedSetpoint | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.sent = 0
+
+    # ------------------------------------------------------------ what to send
+
+    def hold(self, target: NedSetpoint) -> None:
+        """Send ``target`` on every tick from now on."""
+        with self._lock:
+            self._motion = lambda _t, target=target: target
+            self._motion_start_s = self._clock.now_s()
+            self._last = target
+
+    def follow(self, motion: Motion, start_s: float | None = None) -> float:
+        """Send ``motion(t)``, ``t`` = vehicle seconds since ``start_s`` (default now).
+
+        Returns the start time used.
+        """
+        start = self._clock.now_s() if start_s is None else start_s
+        with self._lock:
+            self._motion = motion
+            self._motion_start_s = start
+            self._last = motion(0.0)
+        return start
+
+    def current(self) -> NedSetpoint | None:
+        """The target sent last (or about to be sent first)."""
+        with self._lock:
+            return self._last
+
+    def _target_now(self) -> NedSetpoint | None:
+        with self._lock:
+            if self._motion is None:
+                return None
+            target = self._motion(self._clock.now_s() - self._motion_start_s)
+            self._last = target
+            return target
+
+    # ------------------------------------------------------------ the loop
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self) -> None:
+        """Start streaming (a target must be set first, as MAVSDK insists)."""
+        if self.current() is None:
+            raise RuntimeError("set a target with hold() or follow() before start()")
+        if self.running:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name="setpoints", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop streaming (the vehicle then falls back to its own failsafe or mode)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._thread = None
+
+    def _loop(self) -> None:
+        next_wall = time.monotonic()
+        while not self._stop.is_set():
+            target = self._target_now()
+            if target is not None:
+                self._link.send_position_target(self._clock.now_s(), target.north_m,
+                                                target.east_m, target.down_m,
+                                                target.yaw_rad)
+                self.sent += 1
+            next_wall += self._clock.wall_for(self.period_s)
+            now = time.monotonic()
+            if next_wall < now - self._clock.wall_for(self.period_s):
+                next_wall = now  # fell behind (a stall): no burst to catch up
+            # never sleep longer than a period at speed-up 1 (a bad rate estimate must
+            # not silence the stream)
+            delay = min(next_wall - now, self.period_s)
+            if delay > 0:
+                self._stop.wait(delay)

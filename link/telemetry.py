@@ -1,0 +1,305 @@
+"""The latest state of the vehicle, and the vehicle's clock.
+
+Every timer of the flight client runs on the vehicle's clock: ``time_boot_ms`` of its
+messages, extrapolated between messages at the rate the vehicle's clock is seen to
+advance against ours. A simulator sped up 50 times therefore gets every timeout,
+hold and setpoint period 50 times shorter in wall time, and a mission behaves the
+same at any speed-up (PX4's test harness does the same: "autopilot time").
+
+``Telemetry`` listens to the wire, keeps one frozen ``VehicleState`` snapshot and a
+queue of notable changes (mode, arming, landed state, STATUSTEXT) for the flight log.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from link import wire
+from mission.frames import NedSetpoint
+
+# How much of the recent past the clock-rate estimate looks at (wall seconds), and how
+# much it needs before it trusts a rate other than 1.
+_CLOCK_WINDOW_S = 3.0
+_CLOCK_MIN_SPAN_S = 0.3
+_CLOCK_FIRST_SPAN_S = 0.02  # a rough first rate, refined as samples come
+_MIN_RATE, _MAX_RATE = 0.01, 1000.0  # speed-ups beyond these are a broken clock
+# A wait never ends sooner than this in wall time: no process answers faster than the
+# operating system schedules it, whatever the simulator's speed-up.
+MIN_WALL_WAIT_S = 0.05
+# A local position older than this (vehicle s) no longer counts as a position fix.
+_POSITION_FRESH_S = 1.0
+# Telemetry the client asks for, per second of the vehicle's clock.
+STREAM_RATES_HZ: dict[wire.Stream, float] = {
+    wire.Stream.LOCAL_POSITION: 10.0,
+    wire.Stream.ATTITUDE: 10.0,
+    wire.Stream.EXTENDED_SYS_STATE: 2.0,
+    wire.Stream.SYS_STATUS: 2.0,
+    wire.Stream.BATTERY_STATUS: 1.0,
+}
+# The plot's flown track keeps one pose per this many vehicle seconds.
+_TRACK_PERIOD_S = 0.2
+
+
+class VehicleClockEstimate:
+    """``time_boot_ms`` extrapolated to now; the wall clock until the vehicle speaks."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._samples: collections.deque[tuple[float, float]] = collections.deque()
+        self._rate = 1.0
+        self._offset_s: float | None = None  # vehicle time = rate * wall + offset
+        self._wall_zero = time.monotonic()
+        self._last_s = 0.0
+        self._settled = False
+
+    def sample(self, time_boot_s: float, wall_s: float | None = None) -> None:
+        """Record that the vehicle said ``time_boot_s`` (received at ``wall_s``)."""
+        wall_s = time.monotonic() if wall_s is None else wall_s
+        with self._lock:
+            if self._samples and time_boot_s < self._samples[-1][1] - 1.0:
+                self._samples.clear()  # the vehicle rebooted
+                self._last_s = 0.0
+            self._samples.append((wall_s, time_boot_s))
+            while self._samples and wall_s - self._samples[0][0] > _CLOCK_WINDOW_S:
+                self._samples.popleft()
+            first_wall, first_boot = self._samples[0]
+            span = wall_s - first_wall
+            if span >= _CLOCK_FIRST_SPAN_S and time_boot_s > first_boot:
+                self._rate = min(_MAX_RATE, max(_MIN_RATE, (time_boot_s - first_boot) / span))
+                self._settled = self._settled or span >= _CLOCK_MIN_SPAN_S
+            if self._offset_s is None:
+                self._last_s = 0.0  # from the wall's stand-in to the vehicle's clock
+            # the least delayed sample of the window gives the offset
+            self._offset_s = max(b - self._rate * w for w, b in self._samples)
+
+    @property
+    def known(self) -> bool:
+        """Whether the vehicle has sent its clock yet."""
+        return self._offset_s is not None
+
+    @property
+    def settled(self) -> bool:
+        """Whether the rate estimate has seen enough samples to be trusted."""
+        return self._settled
+
+    @property
+    def rate(self) -> float:
+        """Vehicle seconds per wall second (the simulator's speed-up)."""
+        return self._rate
+
+    def now_s(self) -> float:
+        """The vehicle's clock now (s since its boot), never going backwards."""
+        with self._lock:
+            wall = time.monotonic()
+            if self._offset_s is None:
+                value = wall - self._wall_zero
+            else:
+                value = self._rate * wall + self._offset_s
+            self._last_s = max(self._last_s, value)
+            return self._last_s
+
+    def wall_for(self, vehicle_s: float) -> float:
+        """Wall seconds that ``vehicle_s`` of the vehicle's clock take now."""
+        return vehicle_s / self._rate if self._rate > 0 else vehicle_s
+
+    def deadline(self, timeout_s: float) -> Deadline:
+        """A deadline ``timeout_s`` vehicle seconds from now."""
+        return Deadline(self, timeout_s)
+
+    def sleep(self, vehicle_s: float) -> None:
+        """Sleep ``vehicle_s`` of the vehicle's clock."""
+        deadline = self.deadline(vehicle_s)
+        while not deadline.expired():
+            time.sleep(min(0.05, max(0.0005, self.wall_for(deadline.remaining_s()))))
+
+
+class Deadline:
+    """A point on the vehicle's clock (and at least ``MIN_WALL_WAIT_S`` of wall time)."""
+
+    def __init__(self, clock: VehicleClockEstimate, timeout_s: float) -> None:
+        self.clock = clock
+        self.timeout_s = timeout_s
+        self.at_s = clock.now_s() + timeout_s
+        self._wall_floor = time.monotonic() + min(MIN_WALL_WAIT_S, timeout_s)
+
+    def remaining_s(self) -> float:
+        """Vehicle seconds left (0 when expired)."""
+        return max(0.0, self.at_s - self.clock.now_s())
+
+    def expired(self) -> bool:
+        return self.clock.now_s() >= self.at_s and time.monotonic() >= self._wall_floor
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """What the vehicle last told us; ``None`` where it has not said yet."""
+
+    time_boot_s: float | None = None
+    pose: NedSetpoint | None = None  # position (LOCAL_POSITION_NED) and yaw (ATTITUDE)
+    position_time_s: float | None = None
+    velocity_m_s: tuple[float, float, float] | None = None  # north, east, down
+    armed: bool = False
+    custom_mode: int | None = None
+    landed: wire.Landed = wire.Landed.UNDEFINED
+    battery_percent: float | None = None
+    battery_voltage_v: float | None = None
+    estimate_ok: bool | None = None  # None: the vehicle sends no estimator status
+    heartbeat_s: float | None = None  # vehicle clock at the last vehicle heartbeat
+
+    @property
+    def speed_m_s(self) -> float | None:
+        if self.velocity_m_s is None:
+            return None
+        vn, ve, vd = self.velocity_m_s
+        return (vn * vn + ve * ve + vd * vd) ** 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class Change:
+    """A notable change, for the flight log: ``kind`` is mode, armed, landed or text."""
+
+    kind: str
+    time_s: float
+    value: object
+    severity: int | None = None
+
+
+class Telemetry:
+    """Keeps the bound vehicle's latest state; ``wait_for`` runs on its clock."""
+
+    def __init__(self, link: wire.Wire, autopilot_component: int = wire.AUTOPILOT_COMPONENT_ID
+                 ) -> None:
+        self.clock = VehicleClockEstimate()
+        self._cond = threading.Condition()
+        self._state = VehicleState()
+        self._changes: collections.deque[Change] = collections.deque(maxlen=1000)
+        self._autopilot_component = autopilot_component
+        self._heartbeats: dict[tuple[int, int], wire.Heartbeat] = {}
+        self._track: list[tuple[float, NedSetpoint]] = []
+        self._yaw_rad: float | None = None
+        self._heartbeat_wall_s: float | None = None
+        link.listen(self._on_event)
+
+    # ------------------------------------------------------------ updates (reader thread)
+
+    def _on_event(self, event: wire.Event) -> None:
+        with self._cond:
+            self._apply(event)
+            self._cond.notify_all()
+
+    def _note(self, kind: str, value: object, severity: int | None = None) -> None:
+        self._changes.append(Change(kind, self.clock.now_s(), value, severity))
+
+    def _apply(self, event: wire.Event) -> None:
+        s = self._state
+        if isinstance(event, wire.Heartbeat):
+            self._heartbeats[(event.system_id, event.component_id)] = event
+            if not event.is_vehicle or event.component_id != self._autopilot_component:
+                return
+            if s.custom_mode != event.custom_mode:
+                self._note("mode", event.custom_mode)
+            if s.armed != event.armed:
+                self._note("armed", event.armed)
+            self._heartbeat_wall_s = time.monotonic()
+            self._state = replace(s, custom_mode=event.custom_mode, armed=event.armed,
+                                  heartbeat_s=self.clock.now_s())
+        elif isinstance(event, wire.LocalPosition):
+            self.clock.sample(event.time_boot_s)
+            yaw = self._yaw_rad if self._yaw_rad is not None else 0.0
+            pose = NedSetpoint(event.north_m, event.east_m, event.down_m, yaw)
+            self._state = replace(s, time_boot_s=event.time_boot_s, pose=pose,
+                                  position_time_s=event.time_boot_s,
+                                  velocity_m_s=(event.v_north_m_s, event.v_east_m_s,
+                                                event.v_down_m_s))
+            if not self._track or event.time_boot_s - self._track[-1][0] >= _TRACK_PERIOD_S:
+                self._track.append((event.time_boot_s, pose))
+        elif isinstance(event, wire.Attitude):
+            self.clock.sample(event.time_boot_s)
+            self._yaw_rad = event.yaw_rad
+            pose = s.pose
+            if pose is not None:
+                pose = NedSetpoint(pose.north_m, pose.east_m, pose.down_m, event.yaw_rad)
+            self._state = replace(s, time_boot_s=event.time_boot_s, pose=pose)
+        elif isinstance(event, wire.ClockSample):
+            self.clock.sample(event.time_boot_s)
+            self._state = replace(s, time_boot_s=event.time_boot_s)
+        elif isinstance(event, wire.LandedState):
+            if s.landed != event.landed:
+                self._note("landed", event.landed.name.lower())
+            self._state = replace(s, landed=event.landed)
+        elif isinstance(event, wire.Battery):
+            self._state = replace(
+                s, battery_percent=(event.percent if event.percent is not None
+                                    else s.battery_percent),
+                battery_voltage_v=(event.voltage_v if event.voltage_v is not None
+                                   else s.battery_voltage_v))
+        elif isinstance(event, wire.PositionEstimate):
+            if s.estimate_ok is not None and s.estimate_ok != event.valid:
+                self._note("estimate", event.valid)
+            self._state = replace(s, estimate_ok=event.valid)
+        elif isinstance(event, wire.StatusText):
+            self._note("text", event.text, event.severity)
+
+    # ------------------------------------------------------------ reading
+
+    def state(self) -> VehicleState:
+        """The latest snapshot."""
+        with self._cond:
+            return self._state
+
+    def drain_changes(self) -> list[Change]:
+        """Changes since the last call, oldest first."""
+        with self._cond:
+            out = list(self._changes)
+            self._changes.clear()
+            return out
+
+    def heartbeats(self) -> dict[tuple[int, int], wire.Heartbeat]:
+        """The last heartbeat of every (system, component) heard."""
+        with self._cond:
+            return dict(self._heartbeats)
+
+    def track(self) -> list[tuple[float, NedSetpoint]]:
+        """The flown track: (vehicle s, pose), one per ``_TRACK_PERIOD_S``."""
+        with self._cond:
+            return list(self._track)
+
+    def position_valid(self, state: VehicleState | None = None) -> bool:
+        """A fresh local position, and no estimator saying it is bad."""
+        s = state or self.state()
+        if s.pose is None or s.position_time_s is None:
+            return False
+        fresh = self.clock.now_s() - s.position_time_s <= _POSITION_FRESH_S
+        return fresh and s.estimate_ok is not False
+
+    def heartbeat_age_s(self) -> float | None:
+        """Vehicle seconds since the vehicle's last heartbeat (None: never heard)."""
+        with self._cond:
+            beat = self._heartbeat_wall_s
+        # wall time scaled by the clock rate: correct even across the moment the
+        # vehicle's clock first became known
+        return None if beat is None else (time.monotonic() - beat) * self.clock.rate
+
+    def wait_for(self, predicate: Callable[[VehicleState], bool], timeout_s: float,
+                 poll: Callable[[], None] | None = None) -> VehicleState | None:
+        """The first state satisfying ``predicate`` within ``timeout_s`` vehicle seconds.
+
+        Returns ``None`` on timeout. ``poll`` (if given) runs between checks, in the
+        caller's thread; it may raise to end the wait early.
+        """
+        deadline = self.clock.deadline(timeout_s)
+        while True:
+            with self._cond:
+                state = self._state
+                if predicate(state):
+                    return state
+                if deadline.expired():
+                    return None
+                self._cond.wait(timeout=min(0.02, max(0.001, self.clock.wall_for(
+                    deadline.remaining_s()))))
+            if poll is not None:
+                poll()

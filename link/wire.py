@@ -1,0 +1,496 @@
+"""The MAVLink wire: the one module in link/ that imports pymavlink.
+
+It opens a connection string exactly as pymavlink and MAVProxy write it (``udpin:``,
+``udpout:``, ``tcp:``, ``tcpin:``, or a serial device with its baud rate as
+``/dev/ttyUSB0,57600``), pins MAVLink 2 and the ``ardupilotmega`` dialect, writes a
+``.tlog`` of every message in and out (8-byte big-endian microsecond timestamp, then
+the frame: the format MAVExplorer and QGroundControl open), shrugs off bytes that do
+not parse, and once bound to a vehicle drops everything from another system or from a
+component that is not the autopilot or a camera.
+
+Nothing protocol-shaped leaves this module: the rest of link/ gets the small frozen
+values below (``Heartbeat``, ``LocalPosition``, ``CommandAck``...) and names commands,
+results and streams by this module's own enums.
+"""
+
+from __future__ import annotations
+
+import enum
+import os
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+os.environ["MAVLINK_DIALECT"] = "ardupilotmega"
+
+from pymavlink import mavutil  # noqa: E402  (must follow the environment above)
+
+mavutil.set_dialect("ardupilotmega")
+_mav = mavutil.mavlink
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, what QGC and MAVSDK use as a GCS
+AUTOPILOT_COMPONENT_ID = 1
+CAMERA_COMPONENT_IDS = frozenset(range(100, 106))  # MAV_COMP_ID_CAMERA .. CAMERA6
+_READ_POLL_S = 0.05  # the reader thread wakes this often to notice close()
+_TLOG_FLUSH_S = 0.5
+
+
+class Autopilot(enum.Enum):
+    """Which flight stack a heartbeat says it is."""
+
+    PX4 = "px4"
+    ARDUPILOT = "ardupilot"
+    OTHER = "other"
+
+
+class Command(enum.IntEnum):
+    """The commands the client sends (values are the MAVLink command ids)."""
+
+    ARM_DISARM = _mav.MAV_CMD_COMPONENT_ARM_DISARM
+    DO_SET_MODE = _mav.MAV_CMD_DO_SET_MODE
+    NAV_TAKEOFF = _mav.MAV_CMD_NAV_TAKEOFF
+    NAV_LAND = _mav.MAV_CMD_NAV_LAND
+    SET_MESSAGE_INTERVAL = _mav.MAV_CMD_SET_MESSAGE_INTERVAL
+    REQUEST_MESSAGE = _mav.MAV_CMD_REQUEST_MESSAGE
+    IMAGE_START_CAPTURE = _mav.MAV_CMD_IMAGE_START_CAPTURE
+    DO_DIGICAM_CONTROL = _mav.MAV_CMD_DO_DIGICAM_CONTROL
+
+
+class Result(enum.Enum):
+    """COMMAND_ACK results, by name."""
+
+    ACCEPTED = _mav.MAV_RESULT_ACCEPTED
+    TEMPORARILY_REJECTED = _mav.MAV_RESULT_TEMPORARILY_REJECTED
+    DENIED = _mav.MAV_RESULT_DENIED
+    UNSUPPORTED = _mav.MAV_RESULT_UNSUPPORTED
+    FAILED = _mav.MAV_RESULT_FAILED
+    IN_PROGRESS = _mav.MAV_RESULT_IN_PROGRESS
+    CANCELLED = 6  # common.xml; absent from pymavlink 2.4.50's generated dialect
+    OTHER = -1
+
+    @classmethod
+    def of(cls, value: int) -> Result:
+        try:
+            return cls(value)
+        except ValueError:
+            return cls.OTHER
+
+
+class Stream(enum.IntEnum):
+    """Telemetry the client asks for with SET_MESSAGE_INTERVAL (values: message ids)."""
+
+    HEARTBEAT = _mav.MAVLINK_MSG_ID_HEARTBEAT
+    SYS_STATUS = _mav.MAVLINK_MSG_ID_SYS_STATUS
+    LOCAL_POSITION = _mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    ATTITUDE = _mav.MAVLINK_MSG_ID_ATTITUDE
+    EXTENDED_SYS_STATE = _mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+    BATTERY_STATUS = _mav.MAVLINK_MSG_ID_BATTERY_STATUS
+    GPS_RAW = _mav.MAVLINK_MSG_ID_GPS_RAW_INT
+    ESTIMATOR_STATUS = _mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS
+    EKF_STATUS = _mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT
+    CAMERA_IMAGE_CAPTURED = _mav.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED
+
+
+class Landed(enum.Enum):
+    """EXTENDED_SYS_STATE.landed_state, by name."""
+
+    UNDEFINED = _mav.MAV_LANDED_STATE_UNDEFINED
+    ON_GROUND = _mav.MAV_LANDED_STATE_ON_GROUND
+    IN_AIR = _mav.MAV_LANDED_STATE_IN_AIR
+    TAKEOFF = _mav.MAV_LANDED_STATE_TAKEOFF
+    LANDING = _mav.MAV_LANDED_STATE_LANDING
+
+
+# ------------------------------------------------------------------ received values
+
+
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    """A heartbeat from some component."""
+
+    system_id: int
+    component_id: int
+    autopilot: Autopilot
+    is_vehicle: bool  # an autopilot, not a GCS, gimbal, camera, ADS-B or companion
+    is_camera: bool
+    custom_mode: int
+    armed: bool
+
+
+@dataclass(frozen=True, slots=True)
+class LocalPosition:
+    """LOCAL_POSITION_NED: meters and m/s from the estimator's origin."""
+
+    time_boot_s: float
+    north_m: float
+    east_m: float
+    down_m: float
+    v_north_m_s: float
+    v_east_m_s: float
+    v_down_m_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class Attitude:
+    """ATTITUDE: radians, yaw clockwise from north."""
+
+    time_boot_s: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class ClockSample:
+    """Any other message carrying ``time_boot_ms``: a sample of the vehicle's clock."""
+
+    time_boot_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class LandedState:
+    """EXTENDED_SYS_STATE."""
+
+    landed: Landed
+
+
+@dataclass(frozen=True, slots=True)
+class Battery:
+    """Battery charge (None where the vehicle does not know)."""
+
+    percent: float | None
+    voltage_v: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class PositionEstimate:
+    """Whether the vehicle's horizontal and vertical position estimate is usable."""
+
+    valid: bool
+    source: str  # which message said so
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """STATUSTEXT: ``severity`` 0 (emergency) .. 7 (debug)."""
+
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAck:
+    """COMMAND_ACK from ``component_id``."""
+
+    component_id: int
+    command: int
+    result: Result
+    progress: int
+    result_param2: int
+
+
+@dataclass(frozen=True, slots=True)
+class ImageCaptured:
+    """A camera's confirmation of one image (CAMERA_IMAGE_CAPTURED or CAMERA_FEEDBACK).
+
+    ``index`` counts images from 0 for CAMERA_IMAGE_CAPTURED; for ArduPilot's
+    CAMERA_FEEDBACK it is ``img_idx``, counting from 1.
+    """
+
+    component_id: int
+    index: int
+    ok: bool
+    time_boot_s: float | None
+    source: str  # "camera_image_captured" or "camera_feedback"
+
+
+Event = (Heartbeat | LocalPosition | Attitude | ClockSample | LandedState | Battery
+         | PositionEstimate | StatusText | CommandAck | ImageCaptured)
+
+
+@dataclass(slots=True)
+class WireStats:
+    """Counters of what the wire saw (updated by the reader thread)."""
+
+    received: int = 0
+    sent: int = 0
+    bad_data: int = 0
+    foreign: int = 0  # from another system or an unexpected component
+
+
+class WireError(OSError):
+    """The connection could not be opened (the message says which and why)."""
+
+
+def _split_baud(connection: str) -> tuple[str, int]:
+    """``/dev/ttyUSB0,57600`` -> (device, baud); other strings keep the default baud."""
+    device, _, baud = connection.partition(",")
+    if baud:
+        try:
+            return device, int(baud)
+        except ValueError:
+            raise WireError(f"{connection}: baud rate {baud!r} is not a number") from None
+    return connection, 115200
+
+
+_ESTIMATOR_POS_OK = (_mav.ESTIMATOR_POS_HORIZ_ABS | _mav.ESTIMATOR_POS_VERT_ABS)
+_ESTIMATOR_REL_OK = (_mav.ESTIMATOR_POS_HORIZ_REL | _mav.ESTIMATOR_POS_VERT_ABS)
+_EKF_POS_OK = (_mav.EKF_POS_HORIZ_ABS | _mav.EKF_POS_VERT_ABS)
+_EKF_REL_OK = (_mav.EKF_POS_HORIZ_REL | _mav.EKF_POS_VERT_ABS)
+_SENSOR_GPS = _mav.MAV_SYS_STATUS_SENSOR_GPS
+
+
+def _autopilot(value: int) -> Autopilot:
+    if value == _mav.MAV_AUTOPILOT_PX4:
+        return Autopilot.PX4
+    if value == _mav.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return Autopilot.ARDUPILOT
+    return Autopilot.OTHER
+
+
+def _decode(msg) -> list[Event]:
+    """Turn one pymavlink message into the values link/ understands (maybe none)."""
+    kind = msg.get_type()
+    comp = msg.get_srcComponent()
+    out: list[Event] = []
+    boot_ms = getattr(msg, "time_boot_ms", None)
+    if kind == "HEARTBEAT":
+        is_camera = (msg.type == _mav.MAV_TYPE_CAMERA or comp in CAMERA_COMPONENT_IDS)
+        is_vehicle = (not is_camera and msg.autopilot != _mav.MAV_AUTOPILOT_INVALID
+                      and msg.type not in (_mav.MAV_TYPE_GCS, _mav.MAV_TYPE_GIMBAL,
+                                           _mav.MAV_TYPE_ADSB,
+                                           _mav.MAV_TYPE_ONBOARD_CONTROLLER)
+                      and comp != _mav.MAV_COMP_ID_GIMBAL)
+        out.append(Heartbeat(system_id=msg.get_srcSystem(), component_id=comp,
+                             autopilot=_autopilot(msg.autopilot), is_vehicle=is_vehicle,
+                             is_camera=is_camera, custom_mode=int(msg.custom_mode),
+                             armed=bool(msg.base_mode & _mav.MAV_MODE_FLAG_SAFETY_ARMED)))
+    elif kind == "LOCAL_POSITION_NED":
+        out.append(LocalPosition(msg.time_boot_ms / 1000.0, msg.x, msg.y, msg.z,
+                                 msg.vx, msg.vy, msg.vz))
+    elif kind == "ATTITUDE":
+        out.append(Attitude(msg.time_boot_ms / 1000.0, msg.roll, msg.pitch, msg.yaw))
+    elif kind == "EXTENDED_SYS_STATE":
+        try:
+            out.append(LandedState(Landed(msg.landed_state)))
+        except ValueError:
+            out.append(LandedState(Landed.UNDEFINED))
+    elif kind == "SYS_STATUS":
+        percent = None if msg.battery_remaining < 0 else float(msg.battery_remaining)
+        voltage = None if msg.voltage_battery == 0xFFFF else msg.voltage_battery / 1000.0
+        out.append(Battery(percent, voltage))
+        if msg.onboard_control_sensors_present & _SENSOR_GPS:
+            healthy = bool(msg.onboard_control_sensors_health & _SENSOR_GPS)
+            out.append(PositionEstimate(healthy, "sys_status"))
+    elif kind == "BATTERY_STATUS":
+        percent = None if msg.battery_remaining < 0 else float(msg.battery_remaining)
+        out.append(Battery(percent, None))
+    elif kind == "ESTIMATOR_STATUS":
+        flags = msg.flags
+        ok = ((flags & _ESTIMATOR_POS_OK) == _ESTIMATOR_POS_OK
+              or (flags & _ESTIMATOR_REL_OK) == _ESTIMATOR_REL_OK)
+        out.append(PositionEstimate(ok, "estimator_status"))
+    elif kind == "EKF_STATUS_REPORT":
+        flags = msg.flags
+        ok = ((flags & _EKF_POS_OK) == _EKF_POS_OK or (flags & _EKF_REL_OK) == _EKF_REL_OK)
+        out.append(PositionEstimate(ok, "ekf_status_report"))
+    elif kind == "STATUSTEXT":
+        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(
+            "utf-8", "replace")
+        out.append(StatusText(int(msg.severity), text.rstrip("\x00").strip()))
+    elif kind == "COMMAND_ACK":
+        out.append(CommandAck(component_id=comp, command=int(msg.command),
+                              result=Result.of(int(msg.result)),
+                              progress=int(getattr(msg, "progress", 0) or 0),
+                              result_param2=int(getattr(msg, "result_param2", 0) or 0)))
+    elif kind == "CAMERA_IMAGE_CAPTURED":
+        out.append(ImageCaptured(component_id=comp, index=int(msg.image_index),
+                                 ok=msg.capture_result == 1,
+                                 time_boot_s=msg.time_boot_ms / 1000.0,
+                                 source="camera_image_captured"))
+    elif kind == "CAMERA_FEEDBACK":
+        out.append(ImageCaptured(component_id=comp, index=int(msg.img_idx), ok=True,
+                                 time_boot_s=None, source="camera_feedback"))
+    if boot_ms is not None and kind not in ("LOCAL_POSITION_NED", "ATTITUDE"):
+        out.append(ClockSample(boot_ms / 1000.0))
+    return out
+
+
+class Wire:
+    """One MAVLink connection to one vehicle, read by its own thread.
+
+    ``listen(callback)`` registers a function called from the reader thread with each
+    decoded value; callbacks must be quick and must not block. Sending is thread safe.
+    Before ``bind`` every system is heard (to find the vehicle); after it only the
+    bound system's autopilot and camera components are.
+    """
+
+    def __init__(self, connection: str, tlog_path: Path | None = None, *,
+                 signing_key: bytes | None = None) -> None:
+        device, baud = _split_baud(connection)
+        try:
+            self._conn = mavutil.mavlink_connection(
+                device, baud=baud, source_system=GCS_SYSTEM_ID,
+                source_component=GCS_COMPONENT_ID, dialect="ardupilotmega",
+                autoreconnect=True)
+        except (OSError, ValueError) as error:
+            raise WireError(f"cannot open link {connection!r}: {error}") from None
+        self.connection = connection
+        self._conn.mav.robust_parsing = True
+        self._send_lock = threading.Lock()
+        self._tlog_lock = threading.Lock()
+        self._tlog = open(tlog_path, "ab") if tlog_path is not None else None  # noqa: SIM115
+        self._tlog_flushed = time.monotonic()
+        self._listeners: list[Callable[[Event], None]] = []
+        self._bound: tuple[int, frozenset[int]] | None = None
+        self._closed = threading.Event()
+        self.stats = WireStats()
+        if signing_key is not None:
+            self._conn.setup_signing(signing_key, sign_outgoing=True,
+                                     allow_unsigned_callback=None)
+        self._reader = threading.Thread(target=self._read_loop, name="mavlink-reader",
+                                        daemon=True)
+
+    # -------------------------------------------------------------- lifecycle
+
+    def start(self) -> None:
+        """Start the reader thread."""
+        self._reader.start()
+
+    def close(self) -> None:
+        """Stop reading, flush and close the tlog and the connection."""
+        self._closed.set()
+        if self._reader.is_alive():
+            self._reader.join(timeout=2.0)
+        with self._tlog_lock:
+            if self._tlog is not None:
+                self._tlog.flush()
+                os.fsync(self._tlog.fileno())
+                self._tlog.close()
+                self._tlog = None
+        try:
+            self._conn.close()
+        except OSError:
+            pass
+
+    def listen(self, callback: Callable[[Event], None]) -> None:
+        """Call ``callback(value)`` from the reader thread for every decoded value."""
+        self._listeners.append(callback)
+
+    def bind(self, system_id: int, component_ids: frozenset[int]) -> None:
+        """From now on hear only ``system_id``'s ``component_ids``."""
+        self._bound = (system_id, frozenset(component_ids))
+        self._conn.target_system = system_id
+        self._conn.target_component = AUTOPILOT_COMPONENT_ID
+
+    def allow_component(self, component_id: int) -> None:
+        """Also hear ``component_id`` of the bound system (a camera found later)."""
+        if self._bound is not None:
+            self._bound = (self._bound[0], self._bound[1] | {component_id})
+
+    @property
+    def bound_system(self) -> int | None:
+        return None if self._bound is None else self._bound[0]
+
+    # -------------------------------------------------------------- receiving
+
+    def _read_loop(self) -> None:
+        conn = self._conn
+        while not self._closed.is_set():
+            try:
+                msg = conn.recv_match(blocking=True, timeout=_READ_POLL_S)
+            except (OSError, ValueError, struct.error, IndexError, TypeError):
+                # corrupt bytes that slipped past the parser, a reset TCP socket...
+                self.stats.bad_data += 1
+                continue
+            if msg is None:
+                self._maybe_flush_tlog()
+                continue
+            if msg.get_type() == "BAD_DATA":
+                self.stats.bad_data += 1
+                continue
+            self.stats.received += 1
+            self._write_tlog(msg.get_msgbuf())
+            if self._bound is not None:
+                system_id, comps = self._bound
+                if msg.get_srcSystem() != system_id or msg.get_srcComponent() not in comps:
+                    self.stats.foreign += 1
+                    continue
+            try:
+                events = _decode(msg)
+            except (AttributeError, ValueError, TypeError, UnicodeDecodeError):
+                self.stats.bad_data += 1
+                continue
+            for event in events:
+                for callback in self._listeners:
+                    callback(event)
+            self._maybe_flush_tlog()
+
+    # -------------------------------------------------------------- tlog
+
+    def _write_tlog(self, buf: bytes) -> None:
+        with self._tlog_lock:
+            if self._tlog is None:
+                return
+            usec = int(time.time() * 1.0e6) & ~3
+            self._tlog.write(struct.pack(">Q", usec) + bytes(buf))
+
+    def _maybe_flush_tlog(self) -> None:
+        now = time.monotonic()
+        if now - self._tlog_flushed < _TLOG_FLUSH_S:
+            return
+        self._tlog_flushed = now
+        with self._tlog_lock:
+            if self._tlog is not None:
+                self._tlog.flush()
+
+    # -------------------------------------------------------------- sending
+
+    def _send(self, msg) -> None:
+        with self._send_lock:
+            if self._closed.is_set():
+                return
+            try:
+                self._conn.mav.send(msg)
+            except OSError:
+                return  # a serial/TCP hiccup: the caller's deadline deals with it
+            self.stats.sent += 1
+            self._write_tlog(msg.get_msgbuf())
+
+    def send_heartbeat(self) -> None:
+        """Our GCS heartbeat (type GCS, autopilot INVALID)."""
+        self._send(self._conn.mav.heartbeat_encode(
+            _mav.MAV_TYPE_GCS, _mav.MAV_AUTOPILOT_INVALID, 0, 0, _mav.MAV_STATE_ACTIVE))
+
+    def send_position_target(self, time_boot_s: float, north_m: float, east_m: float,
+                             down_m: float, yaw_rad: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED, position and yaw (mask 2552), local NED."""
+        target = self.bound_system or 0
+        mask = (_mav.POSITION_TARGET_TYPEMASK_VX_IGNORE
+                | _mav.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                | _mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+                | _mav.POSITION_TARGET_TYPEMASK_AX_IGNORE
+                | _mav.POSITION_TARGET_TYPEMASK_AY_IGNORE
+                | _mav.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                | _mav.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)  # = 2552
+        boot_ms = int(max(0.0, time_boot_s) * 1000) & 0xFFFFFFFF
+        self._send(self._conn.mav.set_position_target_local_ned_encode(
+            boot_ms, target, AUTOPILOT_COMPONENT_ID, _mav.MAV_FRAME_LOCAL_NED, mask,
+            north_m, east_m, down_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_rad, 0.0))
+
+    def send_command(self, component_id: int, command: Command,
+                     params: tuple[float, float, float, float, float, float, float],
+                     confirmation: int = 0) -> None:
+        """COMMAND_LONG to ``component_id`` of the bound system."""
+        if len(params) != 7:
+            raise ValueError(f"a command takes 7 parameters, got {len(params)}")
+        target = self.bound_system or 0
+        p = [float(v) for v in params]
+        self._send(self._conn.mav.command_long_encode(
+            target, component_id, int(command), min(confirmation, 255), *p))
+
