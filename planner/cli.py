@@ -1,12 +1,97 @@
-"""Console entry point `plan-mission` (placeholder until its issue lands)."""
+"""Console entry point ``plan-mission``: cloud + config -> path.csv, plan.json, plan.png."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+
+from mission.cloud import read_cloud
+from mission.config import load_mission_config
+from mission.errors import EXIT_OK, EXIT_REFUSED, InputError, UserError, run_cli
+
+PROG = "plan-mission"
+EXAMPLE = """example:
+  plan-mission --config configs/demo.yaml --out out/plan --plot
+  plan-mission --config configs/demo.yaml --format padded --dt 0.2"""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Plan a photo mission of a flat object (a "
+                     "stained-glass window) from a prior point cloud.", epilog=EXAMPLE,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", type=Path, required=True, help="mission YAML")
+    parser.add_argument("--cloud", type=Path, help="point cloud (overrides the config's)")
+    parser.add_argument("--out", type=Path, default=Path("out/plan"),
+                        help="output directory (default: out/plan)")
+    parser.add_argument("--plot", action="store_true", help="also write plan.png")
+    parser.add_argument("--format", choices=("csv", "padded"), default="csv",
+                        help="padded: also write path_padded.txt (x,y,z,yaw every --dt)")
+    parser.add_argument("--dt", type=float, default=0.2, help="padded sample period (s)")
+    return parser
+
+
+def _cloud_path(args: argparse.Namespace, config) -> Path:
+    if args.cloud is not None:
+        return args.cloud
+    path = config.cloud_path
+    if config.cloud.demo_scene_seed is not None and not path.exists():
+        from sim.scene import SceneSpec, ensure_scene  # the demo scene only
+
+        ensure_scene(path.parent, SceneSpec(seed=config.cloud.demo_scene_seed))
+    return path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Say plainly that this command does not exist yet."""
-    print("plan-mission: not implemented yet", file=sys.stderr)
-    return 2
+    """Parse, plan, verify, write, print; see ``--help``."""
+    return run_cli(PROG, _main, argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = _parser().parse_args(argv)
+    if not args.dt > 0:
+        raise UserError(f"--dt must be positive, got {args.dt}")
+    config = load_mission_config(args.config)
+    from planner.output import plan_document, write_plan
+    from planner.pipeline import plan_mission
+    from planner.plot import plot_plan
+    from planner.report import print_summary
+    from planner.tour import straight_line_path_m
+    from planner.verify import verify_plan
+
+    cloud_path = _cloud_path(args, config)
+    points = read_cloud(cloud_path, config.cloud)
+    try:
+        plan = plan_mission(points, config)
+    except InputError as error:
+        raise InputError(f"{cloud_path}: {error}") from None
+    fp = plan.path
+    idx = fp.pose[fp.capture]
+    verification = verify_plan(points, config, fp.waypoints_m, fp.capture, fp.yaw_rad,
+                               (plan.poses.poses.view_centre_uv_m[idx],
+                                plan.poses.poses.view_half_m[idx]))
+    straight = straight_line_path_m(plan)
+    document = plan_document(plan, verification, cloud_path, straight)
+    plot = None
+    if args.plot:
+        def plot(png: Path) -> None:
+            plot_plan(plan, points, png, verification.footprints_uv_m)
+    written = write_plan(args.out, plan, document, args.dt if args.format == "padded" else
+                         None, plot)
+    print_summary(document)
+    print("wrote " + ", ".join(str(p) for p in written))
+    if not verification.passed:
+        print(f"{PROG}: verification failed: {'; '.join(verification.failures[:5])}",
+              file=sys.stderr)
+        return EXIT_REFUSED
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

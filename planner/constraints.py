@@ -1,0 +1,183 @@
+"""The pose constraints P1-P5 (and "the cell lies in the image") as vectorised margins.
+
+Every function takes arrays of camera positions (n, 3) and yaws (n,), or (pose, point)
+pairs, and returns a margin per pose in the constraint's own unit: >= 0 means
+satisfied, and the value says by how much. ``poses.py`` uses them to choose, and
+``verify.py`` calls them again on the finished plan; there is no other notion of valid.
+
+The camera looks horizontally along its yaw (a front-facing camera on a multirotor:
+pitch and roll zero), image x to the right, image y up; ``a``, ``b`` are the
+tangent-plane image coordinates (x / depth, y / depth), inside the frame when
+``|a| <= tan(hfov / 2)`` and ``|b| <= tan(vfov / 2)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission.clearance import ClearanceIndex, clearance_m
+from mission.config import Camera
+from planner.grid import Grid, rays_blocked
+
+NAMES = {
+    "P1": "clearance",
+    "P2": "view angle",
+    "P3": "resolution",
+    "P4": "depth of field",
+    "P5": "occlusion",
+    "P7": "cell in image",
+}
+UNITS = {"P1": "m", "P2": "rad", "P3": "m/px", "P4": "m", "P5": "share", "P7": "m"}
+
+
+@dataclass(frozen=True, slots=True)
+class Projection:
+    """Pairs (pose, point) seen by the pose's camera: a, b image tangents; depth along
+    the optical axis (m); range_m the distance; cos_incidence between ray and normal."""
+
+    a: np.ndarray
+    b: np.ndarray
+    depth_m: np.ndarray
+    range_m: np.ndarray
+    cos_incidence: np.ndarray
+
+
+def yaw_facing(positions_m: np.ndarray, targets_m: np.ndarray) -> np.ndarray:
+    """(n,) yaw (rad, CCW from +x) of a horizontal view from each position to its target."""
+    d = np.asarray(targets_m) - np.asarray(positions_m)
+    return np.arctan2(d[:, 1], d[:, 0])
+
+
+def project(positions_m: np.ndarray, yaw_rad: np.ndarray, points_m: np.ndarray,
+            normal: np.ndarray) -> Projection:
+    """Project points (m, 3) into the cameras at positions (m, 3), yaws (m,) (pairwise)."""
+    d = points_m - positions_m
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    depth = c * d[:, 0] + s * d[:, 1]
+    right = s * d[:, 0] - c * d[:, 1]
+    up = d[:, 2]
+    safe = np.where(depth > 1e-9, depth, np.nan)
+    rng = np.linalg.norm(d, axis=1)
+    cos_inc = np.abs(d @ normal) / np.maximum(rng, 1e-12)
+    return Projection(right / safe, up / safe, depth, rng, cos_inc)
+
+
+def in_frame(proj: Projection, camera: Camera) -> np.ndarray:
+    """(m,) bool: the pair's point is inside the image (in front of the camera)."""
+    th, tv = math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)
+    with np.errstate(invalid="ignore"):
+        return (proj.depth_m > 0) & (np.abs(proj.a) <= th) & (np.abs(proj.b) <= tv)
+
+
+def gsd_m(proj: Projection, camera: Camera) -> np.ndarray:
+    """(m,) ground sample distance at each pair's point (m per pixel), conservative.
+
+    A pixel subtends ``pitch / f`` rad at most (at the image centre); at range r it
+    covers ``r * pitch / f`` across the ray, stretched by ``1 / cos(incidence)`` on the
+    surface. The true value off-axis is smaller, never larger.
+    """
+    return (proj.range_m * camera.pixel_pitch_m / camera.focal_length_m
+            / np.maximum(proj.cos_incidence, 1e-9))
+
+
+def reduce_min(values: np.ndarray, owner: np.ndarray, n: int) -> np.ndarray:
+    """(n,) smallest value per owner (inf where an owner has none)."""
+    out = np.full(n, np.inf)
+    np.minimum.at(out, owner, values)
+    return out
+
+
+def reduce_max(values: np.ndarray, owner: np.ndarray, n: int) -> np.ndarray:
+    """(n,) largest value per owner (-inf where an owner has none)."""
+    out = np.full(n, -np.inf)
+    np.maximum.at(out, owner, values)
+    return out
+
+
+def p1_clearance_margin(index: ClearanceIndex, grid: Grid, positions_m: np.ndarray,
+                        epsilon_m: float) -> np.ndarray:
+    """(n,) m: clearance less epsilon, and no more than the depth inside the flight volume
+    (outside it the margin is minus the distance to it)."""
+    p = np.asarray(positions_m).reshape(-1, 3)
+    inside = np.minimum(p - grid.flight_min_m, grid.flight_max_m - p).min(axis=1)
+    return np.minimum(clearance_m(index, p) - epsilon_m, inside)
+
+
+def p2_view_angle_margin(positions_m: np.ndarray, centres_m: np.ndarray, normal: np.ndarray,
+                         max_angle_rad: float) -> np.ndarray:
+    """(n,) rad: the allowed angle less the angle between (position - cell centre) and
+    the plane normal (the thesis's view angle)."""
+    d = np.asarray(positions_m) - np.asarray(centres_m)
+    cos = (d @ normal) / np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    return max_angle_rad - np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def p3_resolution_margin(proj: Projection, owner: np.ndarray, n: int, camera: Camera,
+                         max_gsd_m: float) -> np.ndarray:
+    """(n,) m/px: the coarsest allowed GSD less the worst GSD over each pose's points."""
+    return max_gsd_m - reduce_max(gsd_m(proj, camera), owner, n)
+
+
+def p4_focus_margin(proj: Projection, owner: np.ndarray, n: int,
+                    camera: Camera) -> np.ndarray:
+    """(n,) m: how far inside the depth of field the worst point of each pose lies."""
+    near, far = camera.depth_of_field_m()
+    return reduce_min(np.minimum(proj.depth_m - near, far - proj.depth_m), owner, n)
+
+
+@dataclass(frozen=True, slots=True)
+class OcclusionSettings:
+    """What counts as an obstacle on a view ray (P5)."""
+
+    point_radius_m: float = 0.015
+    """A ray passing closer than this to an obstacle point is blocked: about the range
+    noise of a scan (a surface is a band of points this thick)."""
+    surface_skip: float = 3.0
+    """The last ``surface_skip * ransac_distance_m`` of a ray is not tested: the plane's
+    own noisy points (outliers of the RANSAC fit) sit there."""
+    max_hidden_share: float = 0.0
+    """Share of a cell's interior samples that may test as hidden. Samples on the
+    region's edge (where the plane meets a reveal or a frame) are not tested by P5: they
+    are seen at grazing incidence and test as hidden at the scan's noise level from any
+    pose. The plan's verification counts every plane point, edges included."""
+
+
+def occlusion_skip_m(plane_tolerance_m: float,
+                     settings: OcclusionSettings = OcclusionSettings()) -> float:
+    """How close to its target a view ray is not tested."""
+    return settings.surface_skip * plane_tolerance_m
+
+
+def p5_occlusion_margin(grid: Grid, positions_m: np.ndarray, points_m: np.ndarray,
+                        owner: np.ndarray, n: int, skip_m: float,
+                        settings: OcclusionSettings = OcclusionSettings()) -> np.ndarray:
+    """(n,) share: the allowed hidden share less the share of each pose's points hidden
+    by an obstacle. Pairs (positions_m[owner], points_m) are tested: voxels first, then
+    exactly.
+    """
+    blocked = rays_blocked(grid, positions_m[owner], points_m, skip_m,
+                           settings.point_radius_m)
+    hidden = np.bincount(owner, weights=blocked.astype(float), minlength=n)
+    total = np.maximum(np.bincount(owner, minlength=n), 1)
+    return settings.max_hidden_share - hidden / total
+
+
+def p7_cell_margin(positions_m: np.ndarray, yaw_rad: np.ndarray, corners_m: np.ndarray,
+                   normal: np.ndarray, camera: Camera) -> np.ndarray:
+    """(n,) m: how far (on the plane, roughly) the cell's rectangle stays inside the image.
+
+    corners_m (n, 4, 3): each pose's cell corners. Negative when a corner falls outside
+    the frame or behind the camera.
+    """
+    n = len(positions_m)
+    pos = np.repeat(np.asarray(positions_m), 4, axis=0)
+    yaw = np.repeat(np.asarray(yaw_rad), 4)
+    proj = project(pos, yaw, corners_m.reshape(-1, 3), normal)
+    th, tv = math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)
+    depth = proj.depth_m
+    slack = np.minimum((th - np.abs(proj.a)) * depth, (tv - np.abs(proj.b)) * depth)
+    slack = np.where(np.isfinite(slack) & (depth > 0), slack, -np.abs(depth) - 1.0)
+    return slack.reshape(n, 4).min(axis=1)

@@ -1,0 +1,152 @@
+"""Stage 6: the plan's files: path.csv, plan.json, and optionally the padded path.
+
+Everything is written into a temporary directory next to ``out`` and renamed into
+place at the end, so a failure leaves no half-written plan (and an older plan in
+``out`` survives until the new one is complete).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from mission.path import MissionPath, PathRow, write_path_csv
+from mission.trajectory import format_padded, plan_timing, sample
+from planner.constraints import NAMES, UNITS
+from planner.pipeline import Plan
+from planner.verify import Verification
+
+PATH_CSV = "path.csv"
+PLAN_JSON = "plan.json"
+PLAN_PNG = "plan.png"
+PADDED_TXT = "path_padded.txt"
+
+
+def mission_path(plan: Plan) -> MissionPath:
+    """The flight path as path.csv rows: start, via-points, captures (with the hold),
+    back at the start."""
+    fp = plan.path
+    hold = plan.config.vehicle.hold_s
+    rows = tuple(PathRow(float(p[0]), float(p[1]), float(p[2]), float(y),
+                         hold if c else 0.0, bool(c))
+                 for p, y, c in zip(fp.waypoints_m, fp.yaw_rad, fp.capture, strict=True))
+    return MissionPath(rows)
+
+
+def _num(x: float) -> float | None:
+    return None if not math.isfinite(float(x)) else float(x)
+
+
+def _list(a: np.ndarray, digits: int = 6) -> list:
+    return np.round(np.asarray(a, dtype=float), digits).tolist()
+
+
+def plan_document(plan: Plan, verification: Verification | None, cloud_path: Path,
+                  straight_tour_m: float | None) -> dict:
+    """The content of plan.json: inputs, plane, cells, poses, rejections, tour, times."""
+    cfg = plan.config
+    poses = plan.poses.poses
+    plane = plan.plane
+    cells = plan.cells
+    timing = plan_timing(mission_path(plan), cfg.vehicle)
+    doc = {
+        "inputs": {
+            "config": str(cfg.source),
+            "cloud": str(cloud_path),
+            "cloud_source": asdict(cfg.cloud),
+            "box": asdict(cfg.box),
+            "camera": asdict(cfg.camera),
+            "planner": asdict(cfg.planner),
+            "vehicle_hold_s": cfg.vehicle.hold_s,
+            "position_tolerance_m": cfg.vehicle.settle_position_m,
+            "start_m": list(cfg.planner.start_m),
+            "flight_volume_m": {"min": _list(plan.flight_min_m), "max": _list(plan.flight_max_m)},
+        },
+        "frame": "cloud frame, meters, z up; yaw rad CCW from +x (camera view direction)",
+        "plane": {
+            "origin_m": _list(plane.origin_m), "normal": _list(plane.normal),
+            "u": _list(plane.u), "v": _list(plane.v), "rms_m": plane.rms_m,
+            "inliers": len(plane.inlier_index), "points_in_box": plane.box_count,
+        },
+        "cells": [
+            {"index": i, "grid_ij": cells.grid_ij[i].tolist(),
+             "centre_uv_m": _list(cells.centre_uv_m[i]), "half_m": _list(cells.half_m[i]),
+             "centre_m": _list(plane.to_world(cells.centre_uv_m[i:i + 1])[0]),
+             "tile_uv_m": [_list(cells.tile_lo_m[i]), _list(cells.tile_hi_m[i])],
+             "inliers": int(cells.inliers[i])}
+            for i in range(len(cells))],
+        "footprint_m": list(cells.footprint_m), "step_m": list(cells.step_m),
+        "poses": [
+            {"index": i, "cell": int(poses.cell[i]), "position_m": _list(poses.position_m[i]),
+             "yaw_rad": float(poses.yaw_rad[i]), "distance_m": float(poses.distance_m[i]),
+             "view_centre_uv_m": _list(poses.view_centre_uv_m[i]),
+             "view_half_m": _list(poses.view_half_m[i]), "cost": float(poses.cost[i]),
+             "margins": {k: _num(v[i]) for k, v in poses.margins.items()}}
+            for i in range(len(poses))],
+        "margin_units": {k: f"{NAMES[k]} ({UNITS[k]})" for k in NAMES},
+        "rejected": [{"cell": r.cell, "constraint": r.constraint, "margin": _num(r.margin),
+                      "detail": r.detail} for r in plan.poses.rejected],
+        "fixes": [{"cell": f.cell, "action": f.action, "outcome": f.outcome}
+                  for f in plan.poses.fixes],
+        "candidates_evaluated": plan.poses.candidates,
+        "tour": {"order": plan.tour.order.tolist(), "weight_m": plan.tour.length_m,
+                 "blocked_pairs": plan.tour.blocked_pairs, "searches": plan.tour.searches,
+                 "straight_line_ordered_path_m": straight_tour_m,
+                 "note": "node 0 is the start, node i is pose i - 1"},
+        "path": {"length_m": plan.path.length_m, "rows": len(plan.path.waypoints_m),
+                 "captures": int(plan.path.capture.sum()),
+                 "flight_time_s": timing.duration_s},
+        "times_s": plan.times_s,
+    }
+    if verification is not None:
+        doc["verification"] = {
+            "passed": verification.passed, "failures": list(verification.failures),
+            "coverage": verification.coverage, "coverage_strict": verification.coverage_strict,
+            "covered_points": verification.covered_points,
+            "tested_points": verification.total_points,
+            "image_groups": verification.components,
+            "min_segment_clearance_m": _num(verification.segment_clearance_m.min())
+            if len(verification.segment_clearance_m) else None,
+            "min_margins": {k: _num(np.min(v)) if len(v) else None
+                            for k, v in verification.pose_margins.items()},
+            "image_footprints_uv_m": _list(verification.footprints_uv_m, 4),
+        }
+    return doc
+
+
+def write_plan(out: Path, plan: Plan, document: dict, padded_dt_s: float | None,
+               plot: Callable[[Path], None] | None) -> list[Path]:
+    """Write the files into ``out`` atomically (temp dir + rename); returns their paths."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp.", dir=out.parent))
+    try:
+        path = mission_path(plan)
+        write_path_csv(tmp / PATH_CSV, path)
+        (tmp / PLAN_JSON).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+        if padded_dt_s is not None:
+            text = format_padded(sample(path, plan.config.vehicle, padded_dt_s))
+            (tmp / PADDED_TXT).write_text(text, encoding="utf-8")
+        if plot is not None:
+            plot(tmp / PLAN_PNG)
+        written = sorted(p.name for p in tmp.iterdir())
+        tmp.chmod(0o755)
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+            os.replace(out, old / out.name)
+        os.replace(tmp, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return [out / name for name in written]
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,266 @@
+"""Stage 7: re-check a finished plan against the cloud, independently of how it was made.
+
+Only the cloud, the config and the path (capture poses and waypoints) go in; the views
+(the rectangle each image was meant to hold) are optional. The plane, the grid and the
+clearance index are rebuilt here, and the constraint functions of ``constraints.py``
+are applied to what the path actually does:
+
+* P1 for every capture pose, and for every straight segment of the path (exact KD-tree
+  distances, sampled, less half the sampling step), inside the flight volume;
+* P2-P5 (and "the view lies in the image" when views are given) per image;
+* P6 and P8 on the *actual* image footprints on the plane (the quadrilateral each
+  image's corner rays cut from the plane, shrunk to the rectangle inside it), not on
+  the nominal footprint at the working distance the cells were cut for;
+* P7 as coverage: the share of plane-of-interest points that at least one image sees
+  inside its frame, unoccluded, at the required resolution and in focus.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from mission.clearance import clearance_index, segment_clearance_m
+from mission.config import MissionConfig
+from planner import constraints as C
+from planner.cells import members_of, on_edge, sample_plane
+from planner.grid import Grid, build_grid, default_flight_volume, rays_blocked
+from planner.plane import Plane, fit_plane
+
+
+@dataclass(frozen=True, slots=True)
+class VerifySettings:
+    """How thoroughly coverage is measured."""
+
+    coverage_points: int = 60_000
+    """Plane points (a seeded random subsample of the inliers) coverage is measured on."""
+    seed: int = 0
+    """Seed of that subsample and of the plane fit."""
+    required_coverage: float = 0.995
+    """Share of plane points that must be covered."""
+    tolerance: float = 1e-9
+    """Margins above minus this count as met."""
+
+
+@dataclass(frozen=True, slots=True)
+class Verification:
+    """What the check found. ``failures`` is empty when the plan passes."""
+
+    pose_margins: dict[str, np.ndarray]
+    segment_clearance_m: np.ndarray
+    overlap_ok: np.ndarray
+    components: int
+    coverage: float
+    """Share of plane points seen; points in edge pixels of the region (where it meets
+    a reveal or a frame) are not ray-tested, as in P5."""
+    coverage_strict: float
+    """The same with every point ray-tested (edges included)."""
+    covered_points: int
+    total_points: int
+    footprints_uv_m: np.ndarray
+    failures: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def passed(self) -> bool:
+        """True when nothing failed."""
+        return not self.failures
+
+
+def image_footprints(plane: Plane, positions_m: np.ndarray, yaw_rad: np.ndarray,
+                     hfov_rad: float, vfov_rad: float) -> np.ndarray:
+    """(k, 4) the rectangle (u_lo, v_lo, u_hi, v_hi) inside each image's footprint on the
+    plane (inf-free only when every corner ray meets the plane in front of the camera)."""
+    th, tv = math.tan(hfov_rad / 2), math.tan(vfov_rad / 2)
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    forward = np.column_stack([c, s, np.zeros_like(c)])
+    right = np.column_stack([s, -c, np.zeros_like(c)])
+    up = np.array([0.0, 0.0, 1.0])
+    out = np.full((len(positions_m), 4), np.nan)
+    corners = {}
+    for name, (a, b) in {"bl": (-th, -tv), "br": (th, -tv), "tr": (th, tv),
+                         "tl": (-th, tv)}.items():
+        ray = forward + a * right + b * up
+        denom = ray @ plane.normal
+        t = ((plane.origin_m - positions_m) @ plane.normal) / np.where(
+            np.abs(denom) > 1e-12, denom, np.nan)
+        t = np.where(t > 0, t, np.nan)
+        hit = positions_m + t[:, None] * ray
+        corners[name] = plane.to_plane(hit)[:, :2]
+    # image right is -u when the camera faces the plane (u points to a viewer's right
+    # when facing the wall from its free side, the camera looks the other way round)
+    left_u = np.stack([corners["bl"][:, 0], corners["tl"][:, 0]], axis=1)
+    right_u = np.stack([corners["br"][:, 0], corners["tr"][:, 0]], axis=1)
+    lo_v = np.stack([corners["bl"][:, 1], corners["br"][:, 1]], axis=1)
+    hi_v = np.stack([corners["tl"][:, 1], corners["tr"][:, 1]], axis=1)
+    u_edges = np.stack([left_u, right_u], axis=1)  # (k, side, corner)
+    inner_lo_u = np.min(np.max(u_edges, axis=2), axis=1)
+    inner_hi_u = np.max(np.min(u_edges, axis=2), axis=1)
+    out[:, 0] = inner_lo_u
+    out[:, 2] = inner_hi_u
+    out[:, 1] = lo_v.max(axis=1)
+    out[:, 3] = hi_v.min(axis=1)
+    return out
+
+
+def overlap_graph(footprints: np.ndarray, overlap_x: float,
+                  overlap_y: float) -> tuple[np.ndarray, np.ndarray]:
+    """(k, k) bool: images i, j overlap by at least the ratios along u and v (of the
+    smaller image), and (k,) the best pair ratio per image (min of the two axes)."""
+    lo_u, lo_v, hi_u, hi_v = (footprints[:, i] for i in range(4))
+    w = hi_u - lo_u
+    h = hi_v - lo_v
+    inter_u = np.minimum(hi_u[:, None], hi_u[None]) - np.maximum(lo_u[:, None], lo_u[None])
+    inter_v = np.minimum(hi_v[:, None], hi_v[None]) - np.maximum(lo_v[:, None], lo_v[None])
+    ru = inter_u / np.minimum(w[:, None], w[None])
+    rv = inter_v / np.minimum(h[:, None], h[None])
+    link = (ru >= overlap_x) & (rv >= overlap_y)
+    np.fill_diagonal(link, False)
+    return np.nan_to_num(link, nan=False).astype(bool), np.minimum(ru, rv)
+
+
+def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
+                capture: np.ndarray, yaw_rad: np.ndarray,
+                views: tuple[np.ndarray, np.ndarray] | None = None,
+                settings: VerifySettings = VerifySettings()) -> Verification:
+    """Check the path (waypoints (w, 3), capture (w,) bool, yaw (w,)) against the cloud.
+
+    ``views`` = (centre_uv (k, 2), half (k, 2)) per capture, in capture order, if known.
+    """
+    p, cam = config.planner, config.camera
+    rng = np.random.default_rng(settings.seed)
+    plane = fit_plane(points_m, config.box, p, np.random.default_rng(settings.seed))
+    if p.flight_volume_min_m is not None:
+        fmin, fmax = np.array(p.flight_volume_min_m), np.array(p.flight_volume_max_m)
+    else:
+        fmin, fmax = default_flight_volume(points_m, p.clearance_m)
+    inliers = points_m[plane.inlier_index]
+    grid = build_grid(points_m, plane.inlier_index, p.voxel_size_m, p.clearance_m, fmin, fmax,
+                      inliers.min(axis=0), inliers.max(axis=0))
+    reach = p.clearance_m + grid.voxel_m
+    index = clearance_index(points_m, waypoints_m.min(axis=0), waypoints_m.max(axis=0), reach)
+    failures: list[str] = []
+    tol = -settings.tolerance
+    pos = waypoints_m[capture]
+    yaw = yaw_rad[capture]
+    k = len(pos)
+    # segments
+    seg = segment_clearance_m(index, waypoints_m[:-1], waypoints_m[1:], grid.step_m)
+    inside = grid.in_flight_volume(waypoints_m)
+    for i in np.flatnonzero(seg < p.clearance_m + tol):
+        failures.append(f"segment {i}: P1 clearance {seg[i]:.3f} m < {p.clearance_m:g} m")
+    for i in np.flatnonzero(~inside):
+        failures.append(f"row {i}: outside the flight volume")
+    samples = sample_plane(plane, p.voxel_size_m)
+    margins: dict[str, np.ndarray] = {}
+    margins["P1"] = C.p1_clearance_margin(index, grid, pos, p.clearance_m)
+    if views is not None:
+        centre_uv, half = views
+        ptr, members = members_of(samples, centre_uv, half)
+    else:
+        in_img = C.in_frame(C.project(np.repeat(pos, len(samples.uv_m), 0),
+                                      np.repeat(yaw, len(samples.uv_m)),
+                                      np.tile(plane.to_world(samples.uv_m), (k, 1)),
+                                      plane.normal), cam).reshape(k, -1)
+        lists = [np.flatnonzero(row) for row in in_img]
+        ptr = np.concatenate([[0], np.cumsum([len(m) for m in lists])]).astype(np.int64)
+        members = np.concatenate(lists) if lists else np.zeros(0, np.int64)
+        centre_uv = np.array([samples.uv_m[m].mean(axis=0) if len(m) else [np.nan, np.nan]
+                              for m in lists]).reshape(-1, 2)
+        half = None
+    owner = np.repeat(np.arange(k), np.diff(ptr))
+    world = plane.to_world(samples.uv_m)
+    g = plane.to_world(centre_uv)
+    margins["P2"] = C.p2_view_angle_margin(pos, g, plane.normal, p.max_view_angle_rad)
+    proj = C.project(pos[owner], yaw[owner], world[members], plane.normal)
+    margins["P3"] = C.p3_resolution_margin(proj, owner, k, cam, p.max_gsd_m)
+    margins["P4"] = C.p4_focus_margin(proj, owner, k, cam)
+    interior = samples.interior[members]
+    margins["P5"] = C.p5_occlusion_margin(grid, pos, world[members[interior]], owner[interior],
+                                          k, C.occlusion_skip_m(p.ransac_distance_m))
+    if half is not None:
+        from planner.poses import cell_corners  # the same rectangle corners as the planner
+        margins["P7"] = C.p7_cell_margin(pos, yaw, cell_corners(plane, centre_uv, half),
+                                         plane.normal, cam)
+    for name, values in margins.items():
+        for i in np.flatnonzero(~(values >= tol)):
+            failures.append(f"image {i}: {name} {C.NAMES[name]} margin {values[i]:.4g} "
+                            f"{C.UNITS[name]}")
+    # P6, P8 on the actual footprints
+    foot = image_footprints(plane, pos, yaw, cam.hfov_rad, cam.vfov_rad)
+    link, _ = overlap_graph(foot, p.overlap_x, p.overlap_y)
+    overlap_ok = link.any(axis=1) if k > 1 else np.ones(k, dtype=bool)
+    for i in np.flatnonzero(~overlap_ok):
+        failures.append(f"image {i}: P6 no other image overlaps it by {p.overlap_x:g} x "
+                        f"{p.overlap_y:g}")
+    components = int(connected_components(csr_matrix(link), directed=False)[0]) if k else 0
+    if components > 1:
+        failures.append(f"P8: the images form {components} unconnected groups")
+    # P7 as coverage of the plane's points
+    total = len(inliers)
+    pick = rng.choice(total, size=min(total, settings.coverage_points), replace=False)
+    test = inliers[pick]
+    edge = on_edge(samples, plane.to_plane(test)[:, :2])
+    covered = _covered(test, plane, pos, yaw, grid, config, edge)
+    strict = _covered(test, plane, pos, yaw, grid, config, np.zeros(len(test), dtype=bool))
+    coverage = float(covered.mean()) if len(test) else 0.0
+    coverage_strict = float(strict.mean()) if len(test) else 0.0
+    if coverage < settings.required_coverage:
+        failures.append(f"P7 coverage {coverage:.2%} < {settings.required_coverage:.1%}")
+    return Verification(margins, seg, overlap_ok, components, coverage, coverage_strict,
+                        int(covered.sum()),
+                        len(test), foot, tuple(failures))
+
+
+def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
+             grid: Grid, config: MissionConfig, untested: np.ndarray) -> np.ndarray:
+    """(n,) bool: some image sees the point in frame, sharp, fine enough and unoccluded
+    (``untested`` points skip the occlusion test)."""
+    p, cam = config.planner, config.camera
+    n, k = len(points), len(pos)
+    covered = np.zeros(n, dtype=bool)
+    if k == 0 or n == 0:
+        return covered
+    uv = plane.to_plane(points)[:, :2]
+    # candidate pairs: the point near the image's centre on the plane (generous)
+    pairs_i, pairs_j = [], []
+    order = np.argsort(uv[:, 0])
+    su = uv[order, 0]
+    th, tv = math.tan(cam.hfov_rad / 2), math.tan(cam.vfov_rad / 2)
+    reach = np.linalg.norm(pos - plane.to_world(plane.to_plane(pos)[:, :2]), axis=1)
+    centre = plane.to_plane(pos)[:, :2]
+    for j in range(k):
+        span = 2 * reach[j] * max(th, tv) + 1.0
+        a, b = np.searchsorted(su, [centre[j, 0] - span, centre[j, 0] + span])
+        cand = order[a:b]
+        cand = cand[np.abs(uv[cand, 1] - centre[j, 1]) <= span]
+        pairs_i.append(cand)
+        pairs_j.append(np.full(len(cand), j))
+    pi = np.concatenate(pairs_i)
+    pj = np.concatenate(pairs_j)
+    proj = C.project(pos[pj], yaw[pj], points[pi], plane.normal)
+    near, far = cam.depth_of_field_m()
+    good = (C.in_frame(proj, cam) & (C.gsd_m(proj, cam) <= p.max_gsd_m)
+            & (proj.depth_m >= near) & (proj.depth_m <= far))
+    pi, pj = pi[good], pj[good]
+    covered[pi[untested[pi]]] = True
+    skip = C.occlusion_skip_m(p.ransac_distance_m)
+    settings = C.OcclusionSettings()
+    # round by round: each point's next candidate image until one sees it
+    order = np.lexsort((pj, pi))
+    pi, pj = pi[order], pj[order]
+    first = np.searchsorted(pi, np.arange(n))
+    last = np.searchsorted(pi, np.arange(n), side="right")
+    rank = 0
+    while True:
+        todo = np.flatnonzero(~covered & (first + rank < last))
+        if len(todo) == 0:
+            break
+        j = pj[first[todo] + rank]
+        blocked = rays_blocked(grid, pos[j], points[todo], skip, settings.point_radius_m)
+        covered[todo[~blocked]] = True
+        rank += 1
+    return covered
