@@ -1,12 +1,202 @@
-"""Console entry point `sim-vehicle` (placeholder until its issue lands)."""
+"""Console entry point `sim-vehicle`: parse, load config, run the simulator, exit."""
 
 from __future__ import annotations
 
+import argparse
+import math
+import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+
+from sim.autopilot import Window
+from sim.commands import VehicleAbort
+from sim.config import Home, SimConfigError, VehicleLimits, load_config
+from sim.signing import KeyFileError, make_key, read_key
+from sim.transport import LinkFaults, LinkSpecError, parse_link
+
+PROG = "sim-vehicle"
+EXAMPLE = """\
+example:
+  sim-vehicle --config configs/vehicle.yaml --speedup 20 --state-log out/sim.jsonl &
+  fly-mission out/plan/path.csv --config configs/demo.yaml --dry-run --speedup 20
+
+  # the client listens on udpin:0.0.0.0:14540 (PX4 SITL's offboard port); an
+  # ArduPilot-flavoured vehicle that waits for the client to speak first:
+  sim-vehicle --autopilot ardupilot --link udpin:127.0.0.1:14550
+"""
+
+
+class UsageError(ValueError):
+    """Bad command-line input; str() is the message after 'sim-vehicle: error: '."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, as every front door here
+        raise UsageError(message)
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be within 0..1")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number >= 0")
+    return value
+
+
+def _speedup(text: str) -> float:
+    value = _non_negative(text)
+    if not 0.0 < value <= 1000.0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be within (0, 1000]")
+    return value
+
+
+def _window(text: str) -> Window:
+    start, sep, duration = text.partition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected START:DURATION in seconds")
+    return Window(_non_negative(start), _non_negative(duration))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full option set (also what --help shows)."""
+    p = _Parser(
+        prog=PROG,
+        description="A kinematic software-in-the-loop multicopter that speaks MAVLink 2 over "
+                    "UDP, flavoured as PX4 or ArduPilot Copter, so missions can be flown "
+                    "without hardware. Times and rates are in simulated seconds.",
+        epilog=EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = p.add_argument_group("vehicle")
+    g.add_argument("--link", default="udpout:127.0.0.1:14540", metavar="CONNECTION",
+                   help="udpout:HOST:PORT sends to a listening client (default "
+                        "%(default)s, as PX4 SITL); udpin:HOST:PORT binds and waits")
+    g.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                   help="flavour: modes, result codes, streams, camera (default %(default)s)")
+    g.add_argument("--speedup", type=_speedup, default=1.0, metavar="N",
+                   help="simulated time runs N times faster (default 1)")
+    g.add_argument("--seed", type=int, default=0, help="seed for noise and faults (default 0)")
+    g.add_argument("--config", type=Path, metavar="vehicle.yaml",
+                   help="read max_speed_*/max_accel/max_yaw_rate/home_* keys from it")
+    g.add_argument("--state-log", type=Path, metavar="FILE",
+                   help="write JSONL of the true pose, mode, armed state and captures")
+    g.add_argument("--state-log-rate", type=_non_negative, default=10.0, metavar="HZ",
+                   help="state records per simulated second (default %(default)s)")
+    g.add_argument("--position-noise", type=_non_negative, default=0.0, metavar="M",
+                   help="standard deviation of the reported position (default 0)")
+    g.add_argument("--estimate-delay", type=_non_negative, default=5.0, metavar="S",
+                   help="position estimate (and arming) ready this long after boot "
+                        "(default %(default)s)")
+    g.add_argument("--failsafe-land-after", type=_non_negative, default=10.0, metavar="S",
+                   help="PX4: land after this long in failsafe Hold (default %(default)s)")
+    g.add_argument("--ardupilot-nan", choices=("reject", "abort"), default="reject",
+                   help="ArduPilot flavour, NaN in a command param it does not define: "
+                        "reject (DENIED + STATUSTEXT) or abort like the real SITL's FPE trap")
+    g.add_argument("--duration", type=_non_negative, metavar="S",
+                   help="exit after S simulated seconds (default: run until signalled)")
+    f = p.add_argument_group("faults (seeded; issue 6)")
+    f.add_argument("--loss", type=_probability, default=0.0, metavar="P",
+                   help="drop each datagram with probability P, both directions")
+    f.add_argument("--latency", type=_non_negative, default=0.0, metavar="MS",
+                   help="delay each datagram MS simulated milliseconds, each direction")
+    f.add_argument("--jitter", type=_non_negative, default=0.0, metavar="MS",
+                   help="add uniform +-MS to the latency (order is kept)")
+    f.add_argument("--outage", type=_window, action="append", default=[],
+                   metavar="START:DURATION", help="link silent in both directions; repeatable")
+    f.add_argument("--reject-commands", type=_probability, default=0.0, metavar="P",
+                   help="ack a command TEMPORARILY_REJECTED or DENIED (not run) with "
+                        "probability P")
+    f.add_argument("--camera-fail", type=_probability, default=0.0, metavar="P",
+                   help="a capture fails or its confirmation is lost with probability P")
+    f.add_argument("--battery-sag", action="store_true",
+                   help="battery drains four times faster and its voltage sags")
+    f.add_argument("--gps-glitch", type=_window, action="append", default=[],
+                   metavar="START:DURATION", help="position estimate invalid; repeatable")
+    s = p.add_argument_group("MAVLink 2 signing")
+    s.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="32-byte key (raw, or 64 hex characters): sign what we send, check "
+                        "signed packets")
+    s.add_argument("--require-signing", action="store_true",
+                   help="ignore unsigned, wrongly signed and replayed packets "
+                        "(needs --signing-key)")
+    s.add_argument("--make-key", type=Path, metavar="FILE",
+                   help="write a new random key to FILE (mode 0600) and exit")
+    return p
+
+
+def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for --help speed)
+    from sim.vehicle import SimOptions
+
+    link = parse_link(args.link)
+    limits, home = VehicleLimits(), Home()
+    if args.config is not None:
+        limits, home = load_config(args.config)
+    if args.require_signing and args.signing_key is None:
+        raise UsageError("--require-signing needs --signing-key FILE")
+    key = read_key(args.signing_key) if args.signing_key is not None else None
+    return SimOptions(
+        link=link, flavour=args.autopilot, speedup=args.speedup, seed=args.seed, limits=limits,
+        home=home, state_log=args.state_log, state_log_rate_hz=args.state_log_rate,
+        position_noise_m=args.position_noise, estimate_ready_s=args.estimate_delay,
+        failsafe_land_after_s=args.failsafe_land_after, nan_policy=args.ardupilot_nan,
+        duration_s=args.duration,
+        link_faults=LinkFaults(args.loss, args.latency / 1000.0, args.jitter / 1000.0,
+                               tuple(args.outage)),
+        reject_commands=args.reject_commands, camera_fail=args.camera_fail,
+        battery_sag=args.battery_sag, gps_glitches=tuple(args.gps_glitch), signing_key=key,
+        require_signing=args.require_signing)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Say plainly that this command does not exist yet."""
-    print("sim-vehicle: not implemented yet", file=sys.stderr)
-    return 2
+    """Run sim-vehicle; 0 on a clean stop, 2 on bad input, 3 if the vehicle 'crashed'."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.make_key is not None:
+            try:
+                make_key(args.make_key)
+            except FileExistsError:
+                raise UsageError(f"{args.make_key}: exists; not overwriting a key") from None
+            except OSError as exc:
+                raise UsageError(f"{args.make_key}: {exc.strerror or exc}") from None
+            print(f"{PROG}: wrote a 32-byte signing key to {args.make_key} (mode 0600)")
+            return 0
+        opts = _options(args)
+        if opts.state_log is not None:
+            try:
+                opts.state_log.parent.mkdir(parents=True, exist_ok=True)
+                opts.state_log.open("w").close()
+            except OSError as exc:
+                raise UsageError(f"--state-log {opts.state_log}: {exc.strerror or exc}") from None
+        from sim.vehicle import Simulator
+
+        sim = Simulator(opts)
+    except (UsageError, SimConfigError, LinkSpecError, KeyFileError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGINT, lambda *_: sim.stop())
+    signal.signal(signal.SIGTERM, lambda *_: sim.stop())
+    link = f"{opts.link.mode}:{opts.link.host}:{opts.link.port}"
+    print(f"{PROG}: {opts.flavour} flavour, system 1, on {link}, speed-up {opts.speedup:g}x",
+          flush=True)
+    try:
+        sim.run()
+    except VehicleAbort as exc:
+        print(f"{PROG}: vehicle aborted: {exc}", file=sys.stderr)
+        return 3
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -180,6 +180,8 @@ class Cylinder:
 
 @dataclass(frozen=True, slots=True)
 class AxisBox:
+    """An axis-aligned solid (a pew), by its lower and upper corners."""
+
     min_m: Vec3
     max_m: Vec3
 
@@ -236,6 +238,7 @@ class SceneFiles:
 
     @classmethod
     def in_dir(cls, out_dir: Path) -> SceneFiles:
+        """The four file names a scene has in ``out_dir``."""
         out_dir = Path(out_dir)
         return cls(
             out_dir / CLOUD_NAME, out_dir / LABELS_NAME, out_dir / TEXTURE_NAME, out_dir / META_NAME

@@ -1,0 +1,195 @@
+"""The camera, as each autopilot exposes it.
+
+PX4 flavour: a MAVLink camera component (compid 100, MAV_TYPE_CAMERA heartbeat) that acks
+IMAGE_START_CAPTURE and broadcasts CAMERA_IMAGE_CAPTURED. ArduPilot flavour: the autopilot
+(compid 1) acks IMAGE_START_CAPTURE and DO_DIGICAM_CONTROL and confirms with
+CAMERA_FEEDBACK (notes sections 3 and 9). A repeated sequence number takes no second photo:
+it re-sends the confirmation of the photo already taken, so a client whose confirmation was
+lost can retry safely.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from sim.config import Home
+from sim.telemetry import ned_to_global, yaw_quaternion
+from sim.wire import CAMERA_COMPID, mavlink
+
+M = mavlink
+UTC_EPOCH_US = 1_735_689_600_000_000
+"""time_utc of boot (2025-01-01); capture times are this plus simulated time."""
+
+
+@dataclass(frozen=True, slots=True)
+class Capture:
+    """One photo: where the vehicle truly was and what the camera reported."""
+
+    image_index: int
+    seq: int | None
+    t_s: float
+    north_m: float
+    east_m: float
+    down_m: float
+    yaw_rad: float
+    est_north_m: float
+    est_east_m: float
+    est_down_m: float
+    result: int  # 1 taken, 0 failed
+    confirmed: bool  # False: the confirmation was "lost" (fault injection)
+
+
+PoseFn = Callable[[], tuple[tuple[float, float, float, float], tuple[float, float, float]]]
+"""Returns ((true n, e, d, yaw), (estimated n, e, d))."""
+
+
+class Camera:
+    """Single-shot capture with sequence de-duplication and optional failures."""
+
+    def __init__(self, flavour: str, mav: M.MAVLink, now_s: Callable[[], float], home: Home,
+                 pose: PoseFn, rng: np.random.Generator, fail_probability: float,
+                 event: Callable[..., None]) -> None:
+        self.flavour = flavour
+        self.mav = mav
+        self.now_s = now_s
+        self.home = home
+        self.pose = pose
+        self.rng = rng
+        self.fail_probability = fail_probability
+        self._event = event
+        self.captures: list[Capture] = []
+        self._by_seq: dict[int, Capture] = {}
+        self.next_heartbeat_s = 0.0
+
+    @property
+    def component_id(self) -> int:
+        """Who acks camera commands: the camera (PX4) or the autopilot (ArduPilot)."""
+        return CAMERA_COMPID if self.flavour == "px4" else M.MAV_COMP_ID_AUTOPILOT1
+
+    def update(self, now_s: float) -> None:
+        """PX4 flavour: the camera component's own 1 Hz heartbeat."""
+        if self.flavour == "px4" and now_s >= self.next_heartbeat_s:
+            self.mav.heartbeat_send(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                    M.MAV_STATE_ACTIVE)
+            self.next_heartbeat_s = max(self.next_heartbeat_s + 1.0, now_s)
+
+    def handles(self, command: int) -> bool:
+        """Commands this camera answers."""
+        if self.flavour == "px4":
+            return command in (M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_IMAGE_STOP_CAPTURE,
+                               M.MAV_CMD_REQUEST_CAMERA_INFORMATION,
+                               M.MAV_CMD_REQUEST_CAMERA_SETTINGS,
+                               M.MAV_CMD_REQUEST_CAMERA_CAPTURE_STATUS)
+        return command in (M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_IMAGE_STOP_CAPTURE,
+                           M.MAV_CMD_DO_DIGICAM_CONTROL)
+
+    def command(self, command: int, params: Sequence[float]) -> tuple[int, Callable[[], None]]:
+        """(MAV_RESULT, what to send after the ack)."""
+        nothing: Callable[[], None] = lambda: None  # noqa: E731
+        if command == M.MAV_CMD_IMAGE_START_CAPTURE:
+            camera_id = params[0] if math.isfinite(params[0]) else 0.0
+            own_ids = (0, CAMERA_COMPID) if self.flavour == "px4" else (0, 1)
+            if int(camera_id) not in own_ids:
+                return M.MAV_RESULT_DENIED, nothing
+            interval_s = params[1] if math.isfinite(params[1]) else 0.0
+            total = params[2] if math.isfinite(params[2]) else 1.0
+            if interval_s > 0 or total > 1:
+                return M.MAV_RESULT_DENIED, nothing  # only single shots are simulated
+            seq = int(params[3]) if math.isfinite(params[3]) and params[3] >= 1 else None
+            return M.MAV_RESULT_ACCEPTED, lambda: self.shoot(seq)
+        if command == M.MAV_CMD_DO_DIGICAM_CONTROL:
+            if not (math.isfinite(params[4]) and params[4] != 0):
+                return M.MAV_RESULT_ACCEPTED, nothing
+            seq = int(params[6]) if math.isfinite(params[6]) and params[6] >= 1 else None
+            return M.MAV_RESULT_ACCEPTED, lambda: self.shoot(seq)
+        if command == M.MAV_CMD_IMAGE_STOP_CAPTURE:
+            return M.MAV_RESULT_ACCEPTED, nothing
+        if command == M.MAV_CMD_REQUEST_CAMERA_INFORMATION:
+            return M.MAV_RESULT_ACCEPTED, self.camera_information
+        if command == M.MAV_CMD_REQUEST_CAMERA_SETTINGS:
+            return M.MAV_RESULT_ACCEPTED, self.camera_settings
+        if command == M.MAV_CMD_REQUEST_CAMERA_CAPTURE_STATUS:
+            return M.MAV_RESULT_ACCEPTED, self.capture_status
+        return M.MAV_RESULT_UNSUPPORTED, nothing
+
+    def request_message(self, msg_id: int, index: float) -> Callable[[], None] | None:
+        """REQUEST_MESSAGE for camera messages; None if not ours."""
+        if self.flavour != "px4":
+            return None
+        if msg_id == M.MAVLINK_MSG_ID_CAMERA_INFORMATION:
+            return self.camera_information
+        if msg_id == M.MAVLINK_MSG_ID_CAMERA_SETTINGS:
+            return self.camera_settings
+        if msg_id == M.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS:
+            return self.capture_status
+        if msg_id == M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED:
+            wanted = int(index) if math.isfinite(index) else -1
+            taken = [c for c in self.captures if c.result == 1]
+            match = [c for c in taken if c.image_index == wanted] or taken[-1:]
+            if not match:
+                return lambda: None
+            return lambda: self._confirm(match[0])
+        return None
+
+    def shoot(self, seq: int | None) -> None:
+        """Take a photo now, unless this sequence number already took one."""
+        if seq is not None and seq in self._by_seq:
+            previous = self._by_seq[seq]
+            self._event("capture_repeat", seq=seq, image_index=previous.image_index)
+            self._confirm(previous)
+            return
+        (n, e, d, yaw), (en, ee, ed) = self.pose()
+        fault = ""
+        if self.fail_probability > 0 and self.rng.random() < self.fail_probability:
+            fault = "failed" if self.rng.random() < 0.5 else "lost"
+        taken = fault != "failed"
+        index = sum(1 for c in self.captures if c.result == 1) if taken else -1
+        if self.flavour != "px4" and taken:
+            index += 1  # CAMERA_FEEDBACK.img_idx counts from 1
+        capture = Capture(index, seq, self.now_s(), n, e, d, yaw, en, ee, ed,
+                          1 if taken else 0, fault == "")
+        self.captures.append(capture)
+        if taken and seq is not None:
+            self._by_seq[seq] = capture
+        self._event("capture", **asdict(capture))
+        if fault == "lost":
+            return
+        if fault == "failed" and self.flavour != "px4":
+            return  # ArduPilot sends feedback only for a trigger that happened
+        self._confirm(capture)
+
+    def _confirm(self, c: Capture) -> None:
+        g = ned_to_global(self.home, c.est_north_m, c.est_east_m, c.est_down_m)
+        if self.flavour == "px4":
+            self.mav.camera_image_captured_send(
+                int(c.t_s * 1000) & 0xFFFFFFFF, UTC_EPOCH_US + int(c.t_s * 1e6), 0, g.lat_e7,
+                g.lon_e7, g.alt_msl_mm, g.rel_alt_mm, yaw_quaternion(c.yaw_rad), c.image_index,
+                c.result, f"sim://image_{max(c.image_index, 0):05d}.jpg".encode())
+        else:
+            done = sum(1 for x in self.captures if x.result == 1)
+            self.mav.camera_feedback_send(
+                int(c.t_s * 1e6), 0, 0, c.image_index, g.lat_e7, g.lon_e7,
+                g.alt_msl_mm / 1000.0, g.rel_alt_mm / 1000.0, 0.0, 0.0,
+                math.degrees(c.yaw_rad) % 360.0, 0.0, M.CAMERA_FEEDBACK_PHOTO, done)
+
+    def camera_information(self) -> None:
+        """What MAVSDK and QGC ask a MAVLink camera first."""
+        self.mav.camera_information_send(
+            int(self.now_s() * 1000) & 0xFFFFFFFF, list(b"uav-capture".ljust(32, b"\0")),
+            list(b"sim-camera".ljust(32, b"\0")), 1, 8.0, 13.2, 8.8, 5472, 3648, 0,
+            M.CAMERA_CAP_FLAGS_CAPTURE_IMAGE, 0, b"")
+
+    def camera_settings(self) -> None:
+        """CAMERA_SETTINGS: always in image mode."""
+        self.mav.camera_settings_send(int(self.now_s() * 1000) & 0xFFFFFFFF,
+                                      M.CAMERA_MODE_IMAGE)
+
+    def capture_status(self) -> None:
+        """CAMERA_CAPTURE_STATUS with the number of photos taken."""
+        count = sum(1 for c in self.captures if c.result == 1)
+        self.mav.camera_capture_status_send(int(self.now_s() * 1000) & 0xFFFFFFFF, 0, 0, 0.0,
+                                            0, 10000.0, count)

@@ -1,0 +1,290 @@
+"""The simulated vehicle: wires the parts together and runs the single-threaded loop.
+
+One thread, one socket, no locks: each wake-up integrates the kinematics up to "now" in
+simulated time, handles what arrived, sends what is due, and sleeps until the next due
+message (or MAX_STEP_S). Everything that happened is written to the state log.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim.autopilot import AutopilotTiming, Window, make_autopilot
+from sim.camera import Camera
+from sim.clock import SimClock
+from sim.commands import CommandHandler, RejectFaults, command_from_message, is_for_us
+from sim.config import Home, VehicleLimits
+from sim.kinematics import Battery, BatteryModel, Multicopter
+from sim.params import ParamStore
+from sim.signing import SignatureChecker, refresh_outgoing, setup_outgoing, split_frames
+from sim.state_log import StateLog
+from sim.streams import StreamScheduler
+from sim.telemetry import Telemetry, ned_to_global
+from sim.transport import LinkFaults, LinkSpec, UdpTransport
+from sim.wire import AUTOPILOT_COMPID, CAMERA_COMPID, SYSTEM_ID, mavlink, new_mav, new_parser
+
+M = mavlink
+MAX_STEP_S = 0.05
+"""Longest simulated time between two loop wake-ups (timers resolve to this)."""
+
+
+@dataclass(frozen=True, slots=True)
+class SimOptions:
+    """Everything the command line decides."""
+
+    link: LinkSpec
+    flavour: str = "px4"
+    speedup: float = 1.0
+    seed: int = 0
+    limits: VehicleLimits = field(default_factory=VehicleLimits)
+    home: Home = field(default_factory=Home)
+    state_log: Path | None = None
+    state_log_rate_hz: float = 10.0
+    position_noise_m: float = 0.0
+    estimate_ready_s: float = 5.0
+    failsafe_land_after_s: float = 10.0
+    nan_policy: str = "reject"
+    duration_s: float | None = None
+    link_faults: LinkFaults = field(default_factory=LinkFaults)
+    reject_commands: float = 0.0
+    camera_fail: float = 0.0
+    battery_sag: bool = False
+    gps_glitches: tuple[Window, ...] = ()
+    signing_key: bytes | None = None
+    require_signing: bool = False
+
+
+class Simulator:
+    """A PX4- or ArduPilot-flavoured multicopter on one UDP link."""
+
+    def __init__(self, opts: SimOptions) -> None:
+        self.opts = opts
+        self.clock = SimClock(opts.speedup)
+        seeds = np.random.SeedSequence(opts.seed).spawn(5)
+        rng_noise, rng_link, rng_camera, rng_cmd, _ = (np.random.default_rng(s) for s in seeds)
+        self.log = StateLog(opts.state_log)
+        self.transport = UdpTransport(opts.link, opts.link_faults, rng_link, self.clock.now_s)
+        self.mav = new_mav(self.transport, AUTOPILOT_COMPID)
+        self.mav_cam = new_mav(self.transport, CAMERA_COMPID) if opts.flavour == "px4" else None
+        self.parser = new_parser()
+        self.checker = SignatureChecker(opts.signing_key, opts.require_signing)
+        if opts.signing_key is not None:
+            setup_outgoing(self.mav, opts.signing_key, 0)
+            if self.mav_cam is not None:
+                setup_outgoing(self.mav_cam, opts.signing_key, 0)
+        self.vehicle = Multicopter(opts.limits)
+        sag = 4.0 if opts.battery_sag else 1.0
+        self.battery = Battery(BatteryModel(sag_factor=sag))
+        self.params = ParamStore(opts.flavour, opts.limits)
+        timing = AutopilotTiming(opts.estimate_ready_s, opts.failsafe_land_after_s,
+                                 opts.gps_glitches)
+        self.ap = make_autopilot(opts.flavour, self.vehicle, self.params, timing, self.say,
+                                 self.event)
+        if opts.flavour == "px4":
+            self.ap.set_home_alt(opts.home.alt_m)  # type: ignore[attr-defined]
+        self.telemetry = Telemetry(self.mav, self.clock, self.ap, self.vehicle, self.battery,
+                                   opts.home, rng_noise, opts.position_noise_m)
+        self.emitters = self.telemetry.emitters()
+        self.streams = StreamScheduler(opts.flavour, self.emitters)
+        self.camera = Camera(opts.flavour, self.mav_cam or self.mav, self.clock.now_s,
+                             opts.home, self._camera_pose, rng_camera, opts.camera_fail,
+                             self.event)
+        self.commands = CommandHandler(self.ap, self.camera, self.streams, self.emitters,
+                                       self.mav, self.mav_cam, rng_cmd,
+                                       RejectFaults(opts.reject_commands), opts.nan_policy,
+                                       self.event)
+        self._last_t_s = 0.0
+        self._next_state_s = 0.0
+        self._stop = False
+        self.rejected_frames = 0
+
+    # ----- outputs -------------------------------------------------------------------------
+    def say(self, severity: int, text: str) -> None:
+        """STATUSTEXT from the autopilot, also logged."""
+        self.mav.statustext_send(severity, text[:50].encode())
+        self.event("statustext", severity=severity, text=text)
+
+    def event(self, event_name: str, /, **fields: object) -> None:
+        """A state-log record for something that happened."""
+        kind = "capture" if event_name == "capture" else "event"
+        if kind == "event":
+            fields = {"event": event_name, **fields}
+        t_s = fields.pop("t_s", None)
+        self.log.write(kind, self.clock.now_s() if t_s is None else float(t_s), **fields)
+
+    def _camera_pose(self) -> tuple[tuple[float, float, float, float], tuple[float, float, float]]:
+        p = self.vehicle.pos
+        true = (float(p[0]), float(p[1]), float(p[2]), self.vehicle.yaw_rad)
+        return true, self.telemetry.estimated_position()
+
+    def _state_record(self, now_s: float) -> None:
+        pose = self.vehicle.pose()
+        g = ned_to_global(self.opts.home, pose.north_m, pose.east_m, pose.down_m)
+        self.log.write(
+            "state", now_s, north_m=round(pose.north_m, 4), east_m=round(pose.east_m, 4),
+            down_m=round(pose.down_m, 4), yaw_rad=round(pose.yaw_rad, 4),
+            v_north_m_s=round(pose.v_north_m_s, 3), v_east_m_s=round(pose.v_east_m_s, 3),
+            v_down_m_s=round(pose.v_down_m_s, 3), lat_deg=g.lat_e7 / 1e7, lon_deg=g.lon_e7 / 1e7,
+            mode=self.ap.mode, custom_mode=self.ap.custom_mode(), armed=self.ap.armed,
+            landed_state=self.ap.landed_state(), on_ground=pose.on_ground,
+            behaviour=self.ap.behaviour, estimate_ok=self.ap.estimate_ok(),
+            battery_pct=round(self.battery.charge * 100.0, 2),
+            battery_v=round(self.battery.voltage_v(), 3))
+
+    # ----- inputs --------------------------------------------------------------------------
+    def _datagram(self, data: bytes, addr: tuple[str, int], now_s: float) -> None:
+        frames = split_frames(data) if self.opts.signing_key is not None else [data]
+        for frame in frames:
+            ok, why = self.checker.accept(frame)
+            if not ok:
+                self.rejected_frames += 1
+                self.event("frame_rejected", reason=why, peer=f"{addr[0]}:{addr[1]}")
+                continue
+            try:
+                msgs = self.parser.parse_buffer(frame) or []
+            except M.MAVError:
+                continue
+            for msg in msgs:
+                if msg.get_type() == "BAD_DATA":
+                    continue
+                if msg.get_srcSystem() == SYSTEM_ID and msg.get_srcComponent() in (
+                        AUTOPILOT_COMPID, CAMERA_COMPID):
+                    continue  # our own echo
+                self.transport.add_peer(addr)
+                self._message(msg, now_s)
+
+    def _message(self, msg: M.MAVLink_message, now_s: float) -> None:
+        kind = msg.get_type()
+        self.ap.note_gcs_traffic(now_s)
+        cmd = command_from_message(msg)
+        if cmd is not None:
+            if is_for_us(msg.target_system):
+                self.commands.handle(cmd, now_s)
+            return
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if is_for_us(msg.target_system) and msg.target_component in (0, AUTOPILOT_COMPID):
+                self.ap.position_target(msg.coordinate_frame, msg.type_mask, msg.x, msg.y,
+                                        msg.z, msg.yaw)
+        elif kind == "PARAM_REQUEST_LIST":
+            if is_for_us(msg.target_system) and msg.target_component in (0, AUTOPILOT_COMPID):
+                for i in range(len(self.params)):
+                    self._param_value(i)
+        elif kind == "PARAM_REQUEST_READ":
+            if is_for_us(msg.target_system) and msg.target_component in (0, AUTOPILOT_COMPID):
+                index = msg.param_index
+                if index < 0:
+                    index = self.params.index_of(_param_name(msg.param_id))
+                if index >= 0:
+                    self._param_value(index)
+        elif kind == "PARAM_SET":
+            if is_for_us(msg.target_system) and msg.target_component in (0, AUTOPILOT_COMPID):
+                name = _param_name(msg.param_id)
+                if self.params.set_from_wire(name, msg.param_value, msg.param_type) is not None:
+                    self.event("param_set", name=name, value=self.params.get(name))
+                index = self.params.index_of(name)
+                if index >= 0:
+                    self._param_value(index)
+        elif kind == "MISSION_REQUEST_LIST":
+            if is_for_us(msg.target_system):
+                self.mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), 0,
+                                            getattr(msg, "mission_type", 0))
+        elif kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
+            if is_for_us(msg.target_system):
+                count = getattr(msg, "count", 0)
+                result = M.MAV_MISSION_ACCEPTED if count == 0 else M.MAV_MISSION_UNSUPPORTED
+                self.mav.mission_ack_send(msg.get_srcSystem(), msg.get_srcComponent(), result,
+                                          getattr(msg, "mission_type", 0))
+        elif kind == "TIMESYNC":
+            if msg.tc1 == 0:
+                self.mav.timesync_send(int(now_s * 1e9), msg.ts1)
+        elif kind == "PING":
+            if msg.target_system == 0:
+                self.mav.ping_send(msg.time_usec, msg.seq, msg.get_srcSystem(),
+                                   msg.get_srcComponent())
+        elif kind == "REQUEST_DATA_STREAM":
+            if self.opts.flavour == "ardupilot" and is_for_us(msg.target_system):
+                self.streams.request_data_stream(msg.req_stream_id, msg.req_message_rate,
+                                                 bool(msg.start_stop), now_s)
+        elif kind == "SETUP_SIGNING":
+            self.event("setup_signing_ignored", src=msg.get_srcSystem())
+
+    def _param_value(self, index: int) -> None:
+        p = self.params.by_index(index)
+        if p is None:
+            return
+        self.mav.param_value_send(p.name.encode(), self.params.encode(p), p.param_type,
+                                  len(self.params), index)
+
+    # ----- loop ----------------------------------------------------------------------------
+    def stop(self) -> None:
+        """Ask the loop to end (safe from a signal handler)."""
+        self._stop = True
+
+    def _advance(self, now_s: float) -> None:
+        dt = now_s - self._last_t_s
+        if dt <= 0:
+            return
+        self._last_t_s = now_s
+        self.vehicle.step(dt)
+        speed = float(math.sqrt(float(self.vehicle.vel @ self.vehicle.vel)))
+        self.battery.step(dt, self.ap.armed, speed)
+        self.ap.update(now_s, self.battery.charge)
+
+    def run(self) -> None:
+        """Serve until stop() or --duration."""
+        o = self.opts
+        self.log.write("start", 0.0, flavour=o.flavour, speedup=o.speedup, seed=o.seed,
+                       link=f"{o.link.mode}:{o.link.host}:{o.link.port}",
+                       system_id=SYSTEM_ID, autopilot_compid=AUTOPILOT_COMPID,
+                       camera_compid=CAMERA_COMPID if o.flavour == "px4" else AUTOPILOT_COMPID,
+                       home_lat_deg=o.home.lat_deg, home_lon_deg=o.home.lon_deg,
+                       home_alt_m=o.home.alt_m, signing=o.signing_key is not None,
+                       require_signing=o.require_signing)
+        state_period = 1.0 / o.state_log_rate_hz if o.state_log_rate_hz > 0 else math.inf
+        try:
+            while not self._stop:
+                now = self.clock.now_s()
+                if o.duration_s is not None and now >= o.duration_s:
+                    break
+                self._advance(now)
+                for data, addr in self.transport.receive():
+                    self._datagram(data, addr, now)
+                if o.signing_key is not None:
+                    refresh_outgoing(self.mav)
+                    if self.mav_cam is not None:
+                        refresh_outgoing(self.mav_cam)
+                self.streams.emit_due(now)
+                self.camera.update(now)
+                self.transport.flush(now)
+                if self.log.enabled and now >= self._next_state_s:
+                    self._state_record(now)
+                    self._next_state_s = max(self._next_state_s + state_period, now)
+                wake = min(self.streams.next_due(), self.transport.next_due(),
+                           now + MAX_STEP_S, self._next_state_s if self.log.enabled else math.inf)
+                if o.flavour == "px4":
+                    wake = min(wake, self.camera.next_heartbeat_s)
+                self.transport.wait(self.clock.wall_delay_s(wake))
+        finally:
+            now = self.clock.now_s()
+            self.log.write("stop", now, armed=self.ap.armed, mode=self.ap.mode,
+                           captures=sum(1 for c in self.camera.captures if c.result == 1),
+                           commands_executed=self.commands.executed,
+                           commands_deduplicated=self.commands.duplicates,
+                           frames_rejected=self.rejected_frames,
+                           signing={
+                               k: getattr(self.checker.stats, k)
+                               for k in self.checker.stats.__slots__},
+                           datagrams_sent=self.transport.sent,
+                           datagrams_received=self.transport.received)
+            self.transport.close()
+            self.log.close()
+
+
+def _param_name(raw: object) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).rstrip("\x00")
