@@ -51,9 +51,9 @@ def _nearest_state(states: list[dict], t_s: float) -> dict:
     return min(states, key=lambda r: abs(r["t_s"] - t_s))
 
 
-def _assert_captures_on_pose(log_dir: Path) -> None:
+def _assert_captures_on_pose(log_dir: Path, path_csv: Path = SMALL_PATH) -> None:
     """Every planned capture confirmed once, at the planned pose, at rest (sim's truth)."""
-    path = read_path_csv(SMALL_PATH)
+    path = read_path_csv(path_csv)
     vehicle = yaml.safe_load(VEHICLE_YAML.read_text())
     align = Alignment.for_path(path.rows[0].position_m, vehicle["takeoff_height_m"], None,
                                math.radians(vehicle["heading_deg"]))

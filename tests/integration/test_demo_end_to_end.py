@@ -1,0 +1,70 @@
+"""The whole job on the demo scene: plan, check, then fly it in the simulator.
+
+This is what `make demo` does, with the assertions the issues ask for: the plan passes
+its verification, check-mission finds it fit to fly (clearance and coverage against the
+cloud), and a dry run in each autopilot flavour confirms every capture with the vehicle
+within 0.2 m and 3 degrees of the planned pose and slower than 0.1 m/s, judged from the
+simulator's own state log.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mission.config import load_mission_config
+from tests.integration.test_fly_mission import _assert_captures_on_pose
+
+pytestmark = pytest.mark.integration
+TEST_TIMEOUT_S = 120
+
+ROOT = Path(__file__).resolve().parents[2]
+DEMO = ROOT / "configs" / "demo.yaml"
+
+
+def _run(*cmd: str, timeout_s: float = 90) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", *cmd], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout_s)
+
+
+@pytest.fixture(scope="module")
+def demo_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """plan-mission on the demo config (generating the scene on first use)."""
+    out = tmp_path_factory.mktemp("demo") / "plan"
+    done = _run("planner.cli", "--config", str(DEMO), "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def test_demo_plan_verifies_and_covers_the_windows(demo_plan: Path):
+    plan = json.loads((demo_plan / "plan.json").read_text())
+    verification = plan["verification"]
+    assert verification["passed"], verification
+    assert verification["coverage"] >= 0.995
+    assert not plan["rejected"]
+    rows = (demo_plan / "path.csv").read_text().splitlines()
+    assert rows[0] == "x,y,z,yaw,hold_s,capture"
+    assert sum(line.endswith(",1") for line in rows[1:]) == len(plan["poses"])
+
+
+def test_check_mission_finds_the_demo_plan_fit_to_fly(demo_plan: Path):
+    config = load_mission_config(DEMO)
+    box = [*config.box.min_m, *config.box.max_m, 0.0]
+    done = _run("mission.cli", str(demo_plan / "path.csv"), "--config", str(DEMO),
+                "--cloud", str(config.cloud_path), "--box", *map(str, box))
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_demo_dry_run_confirms_every_capture_on_pose(demo_plan: Path, tmp_path: Path,
+                                                     autopilot: str):
+    log_dir = tmp_path / "flight"
+    done = _run("link.cli", str(demo_plan / "path.csv"), "--config", str(DEMO), "--dry-run",
+                "--speedup", "20", "--autopilot", autopilot, "--log-dir", str(log_dir),
+                timeout_s=110)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    _assert_captures_on_pose(log_dir, demo_plan / "path.csv")
