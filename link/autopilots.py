@@ -49,6 +49,7 @@ class Flavour:
         return f"UNKNOWN({custom_mode})"
 
     def in_mode(self, custom_mode: int | None, name: str) -> bool:
+        """Whether ``custom_mode`` is our mode ``name``."""
         return custom_mode is not None and custom_mode == self.modes[name]
 
     def set_mode_params(self, name: str, armed: bool) -> Params:

@@ -9,6 +9,7 @@ own process on a free loopback port, flies against it and stops it.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import socket
 import subprocess
@@ -78,6 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", type=Path, default=None, metavar="LOG_DIR",
                    help="fly only the captures not yet confirmed in LOG_DIR's flight log, "
                         "and append to it")
+    p.add_argument("--system-id", type=int, default=None, metavar="N",
+                   help="fly the vehicle with MAVLink system id N (default: the one vehicle "
+                        "heard; with several, fly-mission refuses to guess)")
     p.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                    help="MAVLink 2 signing key (32 bytes) shared with the vehicle")
     sim = p.add_argument_group("simulation (--dry-run)")
@@ -152,9 +156,34 @@ def _start_sim(args: argparse.Namespace, log_dir: Path) -> tuple[subprocess.Pope
     cmd += list(args.sim_arg)
     sim_log = open(log_dir / "sim.stderr", "ab")  # noqa: SIM115
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=sim_log, stderr=sim_log,
-                            start_new_session=True)  # Ctrl-C reaches only us
+                            start_new_session=True,  # Ctrl-C reaches only us
+                            preexec_fn=_die_with_parent(os.getpid()))
     sim_log.close()
     return proc, f"udpin:127.0.0.1:{port}"
+
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with_parent(parent_pid: int):
+    """preexec_fn: the simulator gets SIGTERM when fly-mission dies, even by SIGKILL.
+
+    Without it a killed client (kill -9, an OOM kill) leaves its sim-vehicle running
+    for ever, in its own session so that Ctrl-C does not reach it. Linux only; elsewhere
+    a no-op.
+    """
+    def arm() -> None:
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        except (OSError, AttributeError):
+            return
+        if os.getppid() != parent_pid:
+            os._exit(1)  # the parent died before prctl took effect
+
+    return arm if sys.platform.startswith("linux") else None
 
 
 def _stop_sim(proc: subprocess.Popen) -> None:
@@ -226,6 +255,8 @@ def _main(argv: Sequence[str] | None) -> int:
     console = plain_console()
     vehicle = load_vehicle_or_mission(args.config)
     path = read_any(args.path, args.dt, vehicle.hold_s)
+    if args.system_id is not None and not 1 <= args.system_id <= 255:
+        raise InputError(f"--system-id must be 1..255, got {args.system_id}")
     if args.speedup <= 0:
         raise InputError(f"--speedup must be positive, got {args.speedup:g}")
     key = _read_key(args.signing_key) if args.signing_key is not None else None
@@ -255,7 +286,7 @@ def _main(argv: Sequence[str] | None) -> int:
         sim, link = _start_sim(args, log_dir)
     info = {"dry_run": args.dry_run, "argv": list(argv) if argv is not None else sys.argv[1:]}
     options = FlightOptions(connection=link, log_dir=log_dir, done_rows=done,
-                            signing_key=key, session_info=info)
+                            signing_key=key, system_id=args.system_id, session_info=info)
     try:
         with LiveProgress(console) as progress:
             result = Flight(path, vehicle, options, progress).run()

@@ -12,6 +12,7 @@ floating-point exceptions.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 from link import wire
 from link.telemetry import VehicleClockEstimate
@@ -70,11 +71,11 @@ class Commander:
                 del self._acks[:-64]
                 self._cond.notify_all()
 
-    def _take_ack(self, command: wire.Command, component_id: int,
-                  timeout_s: float) -> wire.CommandAck | None:
+    def _take_ack(self, command: wire.Command, component_id: int, timeout_s: float,
+                  poll: Callable[[], None] | None = None) -> wire.CommandAck | None:
         deadline = self._clock.deadline(timeout_s)
-        with self._cond:
-            while True:
+        while True:
+            with self._cond:
                 for i, ack in enumerate(self._acks):
                     if ack.command == int(command) and (component_id == 0
                                                          or ack.component_id == component_id):
@@ -84,6 +85,8 @@ class Commander:
                     return None
                 self._cond.wait(timeout=min(0.02, max(0.001, self._clock.wall_for(
                     deadline.remaining_s()))))
+            if poll is not None:
+                poll()  # outside the lock: it may raise to end the wait
 
     def _forget(self, command: wire.Command) -> None:
         with self._cond:
@@ -91,11 +94,13 @@ class Commander:
 
     def send(self, command: wire.Command, values: Params, *,
              component_id: int = wire.AUTOPILOT_COMPONENT_ID, timeout_s: float | None = None,
-             retries: int | None = None, retry_rejected: bool = True) -> wire.CommandAck:
+             retries: int | None = None, retry_rejected: bool = True,
+             poll: Callable[[], None] | None = None) -> wire.CommandAck:
         """Send ``command`` until it is accepted; return the accepting ack.
 
         Raises ``CommandDenied`` for a refusal (after the retries, for
-        TEMPORARILY_REJECTED) and ``LinkTimeout`` when no ack came.
+        TEMPORARILY_REJECTED) and ``LinkTimeout`` when no ack came. ``poll`` runs while
+        waiting and may raise to abandon the command (a lost link, Ctrl-C).
         """
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         retries = self.retries if retries is None else retries
@@ -105,9 +110,10 @@ class Commander:
         rejected_pause_s = timeout_s
         while True:
             self._link.send_command(component_id, command, values, confirmation)
-            ack = self._take_ack(command, component_id, timeout_s)
+            ack = self._take_ack(command, component_id, timeout_s, poll)
             while ack is not None and ack.result is wire.Result.IN_PROGRESS:
-                ack = self._take_ack(command, component_id, timeout_s * _IN_PROGRESS_FACTOR)
+                ack = self._take_ack(command, component_id, timeout_s * _IN_PROGRESS_FACTOR,
+                                     poll)
             if ack is None:
                 if attempt >= retries:
                     self.log.append((self._clock.now_s(), command, "timeout"))

@@ -61,6 +61,18 @@ SETTLE_TIMEOUT_S = 20.0
 """A capture row whose pose is not held within this is recorded as missing."""
 HOLD_SETTLE_S = 5.0
 """After Ctrl-C or a failure, hover at most this long before landing."""
+LINK_LOSS_WALL_FLOOR_S = 0.3
+"""A link is never called lost after less wall time than this, whatever the speed-up: a
+loaded machine stalls a process for tens of milliseconds (at 20x, heartbeat_timeout_s of
+1.5 s is only 75 ms of wall time)."""
+RECOVER_FRESH_S = 2.5
+"""After an outage, wait up to this for a fresh heartbeat (1 Hz) and position."""
+LINK_HICCUP_S = 0.5
+"""A silence this long (vehicle s) may have tripped the vehicle's setpoint-loss failsafe."""
+LINK_HICCUP_WINDOW_S = 5.0
+"""...if it ended within this long before the vehicle was seen in its hold mode."""
+SAFE_STOP_PERSIST_S = 30.0
+"""A refused or unanswered LAND (or hold) is retried with backoff this long (vehicle s)."""
 LAND_SPEED_M_S = 0.3
 """Slowest descent we expect from the autopilot's land mode (for the landing deadline)."""
 LAND_MARGIN_S = 20.0
@@ -126,9 +138,11 @@ class FlightResult:
 class Reporter(Protocol):
     """Where the flight tells a human what is happening (the CLI's progress display)."""
 
-    def update(self, **fields: object) -> None: ...
+    def update(self, **fields: object) -> None:
+        """Show the latest value of some fields (phase, battery, captures...)."""
 
-    def note(self, text: str, severity: int = 6) -> None: ...
+    def note(self, text: str, severity: int = 6) -> None:
+        """Print one message (``severity`` as STATUSTEXT: 0 emergency .. 7 debug)."""
 
 
 class _SilentReporter:
@@ -148,7 +162,7 @@ class _Abort(Exception):
 
 
 class _LinkLost(Exception):
-    """No vehicle heartbeat for longer than heartbeat_timeout_s."""
+    """Nothing from the vehicle (heartbeat or telemetry) for longer than heartbeat_timeout_s."""
 
 
 class _LowBattery(Exception):
@@ -163,6 +177,7 @@ class FlightOptions:
     log_dir: Path
     done_rows: frozenset[int] = frozenset()
     signing_key: bytes | None = None
+    system_id: int | None = None  # fly only this system (None: the only vehicle heard)
     session_info: dict = field(default_factory=dict)
 
 
@@ -267,11 +282,7 @@ class Flight:
                 outcome, message = Outcome.INCOMPLETE, f"battery low: {why}; returned and landed"
                 self._return_and_land()
             except _LinkLost:
-                outcome = Outcome.LINK_LOST
-                message = (f"link lost: no heartbeat for {self.vehicle.heartbeat_timeout_s:g} s"
-                           + ("; the vehicle's own failsafe is in charge" if self._airborne
-                              else ""))
-                self._vehicle_left = "unknown"
+                outcome, message = self._recover_and_finish()
             except (CommandDenied, LinkTimeout, _Abort) as error:
                 outcome = getattr(error, "outcome", Outcome.REFUSED)
                 if isinstance(error, LinkTimeout):
@@ -283,6 +294,7 @@ class Flight:
             outcome, message = Outcome.INTERRUPTED, "interrupted (Ctrl-C) twice"
         finally:
             self._drain_changes()
+            self._log_unsettled_capture()
             self.stream.stop()
             self._stop_heartbeat.set()
             heartbeat.join(timeout=2.0)
@@ -306,6 +318,42 @@ class Flight:
             link.close()
             log.close()
         return result
+
+    def _log_unsettled_capture(self) -> None:
+        """A capture cut short (abort, Ctrl-C, low battery) after its trigger went out."""
+        camera = getattr(self, "camera", None)
+        unsettled = camera.unsettled() if camera is not None else None
+        if unsettled is None:
+            return
+        k, sequence = unsettled
+        row = self._capture_rows[k]
+        self.log.event("capture_unconfirmed", index=k, row=row, sequence=sequence,
+                       reason="triggered, but the flight ended before a confirmation; "
+                              "the camera may hold this image")
+
+    def _recover_and_finish(self) -> tuple[Outcome, str]:
+        """A link lost outside the rows (take-off, return, landing): take control back
+        and end the flight safely; the captures taken stand."""
+        if not self._airborne:
+            self._vehicle_left = "unknown"
+            return Outcome.LINK_LOST, (f"link lost: nothing from the vehicle for "
+                                       f"{self.vehicle.heartbeat_timeout_s:g} s")
+        try:
+            self._recover_link(self._reached_row)
+            self._finish()
+        except _Abort as error:  # lost for good, or its failsafe has taken over
+            return error.outcome, str(error)
+        except (CommandDenied, LinkTimeout) as error:
+            self._safe_stop(hold_first=True)
+            return Outcome.REFUSED, str(error)
+        except (_LinkLost, _LowBattery):
+            self._safe_stop(hold_first=True)
+        outcome, message = self._final_outcome()
+        todo = len(self._capture_rows) - len(self.options.done_rows & set(self._capture_rows))
+        if outcome is Outcome.COMPLETED and len(self._captures) < todo:
+            outcome = Outcome.INCOMPLETE
+            message = f"{len(self._captures)} of {todo} captures confirmed (link lost)"
+        return outcome, message
 
     def _final_outcome(self) -> tuple[Outcome, str]:
         todo = len(self._capture_rows) - len(self.options.done_rows & set(self._capture_rows))
@@ -352,8 +400,9 @@ class Flight:
         """Runs inside every wait: log changes, watch the link, the battery and the mode."""
         self._drain_changes()
         state = self.telemetry.state()
-        age = self.telemetry.heartbeat_age_s()
-        if age is not None and age > self.vehicle.heartbeat_timeout_s:
+        age = self.telemetry.silence_s()
+        if (age is not None and age > self.vehicle.heartbeat_timeout_s
+                and self.telemetry.silence_wall_s() > LINK_LOSS_WALL_FLOOR_S):
             raise _LinkLost()
         if self._check_battery:
             pct = state.battery_percent
@@ -366,6 +415,12 @@ class Flight:
         if self._in_control and self._flavour is not None and not self._flavour.in_mode(
                 state.custom_mode, self._flavour.control_mode):
             name = self._flavour.mode_name(state.custom_mode)
+            if (self._flavour.in_mode(state.custom_mode, self._flavour.hold_mode)
+                    and self.telemetry.recent_gap_s(LINK_HICCUP_WINDOW_S) > LINK_HICCUP_S):
+                # a link gap shorter than heartbeat_timeout_s, long enough for the
+                # vehicle's offboard-loss failsafe (PX4 COM_OF_LOSS_T): its Hold is about
+                # the link, not a pilot; take control back as after an outage
+                raise _LinkLost()
             raise _Abort(Outcome.REFUSED, f"the vehicle left {self._flavour.control_mode} "
                                           f"for {name} (its failsafe or a pilot took over)")
         self._report_progress(state)
@@ -394,11 +449,17 @@ class Flight:
         self.reporter.update(phase="connecting")
         deadline = self.clock.deadline(v.connect_timeout_s)  # wall clock: see docstring
         beat: wire.Heartbeat | None = None
+        wanted = self.options.system_id
         while beat is None:
-            for hb in self.telemetry.heartbeats().values():
-                if hb.is_vehicle:
-                    beat = hb
-                    break
+            vehicles = {hb.system_id: hb for hb in self.telemetry.heartbeats().values()
+                        if hb.is_vehicle and (wanted is None or hb.system_id == wanted)}
+            if len(vehicles) > 1:
+                raise _Abort(Outcome.REFUSED,
+                             f"several vehicles on {self.options.connection} (systems "
+                             f"{', '.join(str(n) for n in sorted(vehicles))}); say which "
+                             "with --system-id")
+            if vehicles:
+                beat = next(iter(vehicles.values()))
             if beat is None:
                 if deadline.expired():
                     raise _Abort(Outcome.LINK_LOST,
@@ -415,7 +476,7 @@ class Flight:
                        | wire.CAMERA_COMPONENT_IDS)
         self.telemetry._autopilot_component = beat.component_id
         self.log.event("connected", system_id=beat.system_id, component_id=beat.component_id,
-                       autopilot=flavour.name)
+                       autopilot=flavour.name, peer=self.link.peer)
         self._note(f"connected to system {beat.system_id} ({flavour.name})")
         self.reporter.update(phase="telemetry", autopilot=flavour.name)
         self._request_streams()
@@ -435,9 +496,11 @@ class Flight:
                                    component_id=camera_component,
                                    on_autopilot=camera_component == beat.component_id,
                                    timeout_s=v.capture_timeout_s, retries=v.capture_retries)
+        image_count = self.camera.discover()
         self.log.event("camera", component_id=camera_component,
                        kind="camera component" if camera_component != beat.component_id
-                       else "autopilot camera")
+                       else "autopilot camera", image_count=image_count,
+                       sequence_base=self.camera.sequence_base)
 
     def _request_streams(self) -> None:
         streams = dict(STREAM_RATES_HZ)
@@ -631,11 +694,11 @@ class Flight:
         self._in_control = False
         lost_at = self.clock.now_s()
         self.log.event("link_lost", row=row_index, time_s=lost_at)
-        self._note(f"link lost near row {row_index}: no heartbeat for "
+        self._note(f"link lost near row {row_index}: nothing from the vehicle for "
                    f"{v.heartbeat_timeout_s:g} s; still trying", 3)
         self.reporter.update(phase="link lost")
         back = self.telemetry.wait_for(
-            lambda _s: (self.telemetry.heartbeat_age_s() or 0.0) < v.heartbeat_timeout_s / 2,
+            lambda _s: (self.telemetry.silence_s() or 0.0) < v.heartbeat_timeout_s / 2,
             v.link_loss_abort_s, poll=self._drain_changes)
         if back is None:
             self._vehicle_left = "unknown (its failsafe lands it)"
@@ -647,8 +710,10 @@ class Flight:
         # fresh telemetry after the outage before judging the vehicle's state
         since = self.clock.now_s()
         state = self.telemetry.wait_for(
-            lambda s: s.position_time_s is not None and s.position_time_s >= since,
-            max(v.heartbeat_timeout_s, 1.0), poll=self._drain_changes) or self.telemetry.state()
+            lambda s: (s.position_time_s is not None and s.position_time_s >= since
+                       and s.heartbeat_s is not None and s.heartbeat_s >= since),
+            max(v.heartbeat_timeout_s, RECOVER_FRESH_S), poll=self._drain_changes
+        ) or self.telemetry.state()
         if not state.armed or state.landed is wire.Landed.ON_GROUND or state.pose is None:
             self._airborne = state.armed
             self._vehicle_left = "landed (its failsafe)" if not state.armed else "on the ground"
@@ -691,10 +756,21 @@ class Flight:
             return
         self._pause(row.hold_s if row.hold_s > 0 else v.hold_s)
         state = self.telemetry.state()
-        result = self.camera.capture()
+        if not self._settled(target, state, since):
+            # drifted during the hold (a gust, a late estimate): settle again, once
+            since = self.clock.now_s()
+            if self._wait(lambda s: self._settled(target, s, since), SETTLE_TIMEOUT_S) is None:
+                self._record_missing(k, row_index, "drifted off the pose during the hold "
+                                     f"and did not settle again within {SETTLE_TIMEOUT_S:g} s")
+                return
+            state = self.telemetry.state()
+        # a link loss inside raises _LinkLost; the retry at this row continues the same
+        # capture (same sequence number, the image asked for by index first)
+        result = self.camera.capture(k, poll=self._poll)
         if not isinstance(result, Confirmation):
             self._poll()  # a link lost meanwhile: retried at this row once it is back
-            self._record_missing(k, row_index, result.reason)
+            self.camera.abandon()
+            self._record_missing(k, row_index, result.reason, unconfirmed=result.unconfirmed)
             return
         planned = _row_pose(row)
         actual = self.alignment.to_cloud(state.pose) if state.pose is not None else None
@@ -713,12 +789,14 @@ class Flight:
                        position_error_m=None if pos_err is None else round(pos_err, 4),
                        yaw_error_rad=None if yaw_err is None else round(yaw_err, 5),
                        time_s=round(record.time_s, 3), confirmed_s=round(result.time_s, 3),
-                       attempts=result.attempts, confirmation=result.source)
+                       attempts=result.attempts, confirmation=result.source,
+                       sequence=result.sequence)
 
-    def _record_missing(self, k: int, row_index: int, reason: str) -> None:
+    def _record_missing(self, k: int, row_index: int, reason: str,
+                        unconfirmed: bool = False) -> None:
         self._missing.append(MissingCapture(k, row_index, reason))
         self.log.event("capture_missing", index=k, row=row_index, reason=reason,
-                       time_s=self.clock.now_s())
+                       unconfirmed=unconfirmed, time_s=self.clock.now_s())
         self._note(f"capture {k + 1} (row {row_index}) missing: {reason}", 4)
         if self.vehicle.on_missing_capture == "abort":
             raise _Abort(Outcome.INCOMPLETE, f"capture {k + 1} (row {row_index}) missing "
@@ -744,7 +822,7 @@ class Flight:
             self._vehicle_left = "hovering"
             self.log.event("hovering", time_s=self.clock.now_s())
             return
-        self._land()
+        self._land_persistently()
 
     def _land(self) -> None:
         flavour = self._flavour
@@ -782,7 +860,7 @@ class Flight:
         self.log.event("low_battery", time_s=self.clock.now_s())
         try:
             self._return_to_start()
-            self._land()
+            self._land_persistently()
         except (CommandDenied, LinkTimeout, _Abort, _LinkLost, _LowBattery) as error:
             self.log.event("return_failed", reason=str(error))
             self._safe_stop(hold_first=False)
@@ -814,7 +892,7 @@ class Flight:
                     self._hold_here()
                 except KeyboardInterrupt:
                     self._note("second Ctrl-C: landing now")
-            self._land()
+            self._land_persistently()
         except (CommandDenied, LinkTimeout, _Abort, _LinkLost) as error:
             self.log.event("safe_stop_failed", reason=str(error))
             self._vehicle_left = "holding (landing refused)"
@@ -822,6 +900,32 @@ class Flight:
         except KeyboardInterrupt:
             self._vehicle_left = "landing"
             raise
+
+    def _land_persistently(self) -> None:
+        """Land, retrying a refused or unanswered LAND with backoff for SAFE_STOP_PERSIST_S.
+
+        A refusal is final for a mission command, not for getting the vehicle down: the
+        setpoint stream keeps it holding meanwhile, so it is never in the air without
+        setpoints. Raises the last error when the vehicle still will not land.
+        """
+        deadline = self.clock.deadline(SAFE_STOP_PERSIST_S)
+        pause_s = self.vehicle.command_timeout_s
+        while True:
+            try:
+                self._land()
+                return
+            except (CommandDenied, LinkTimeout) as error:
+                if deadline.expired() or (isinstance(error, CommandDenied)
+                                          and error.result is wire.Result.UNSUPPORTED):
+                    raise
+                self.log.event("land_retry", reason=str(error), time_s=self.clock.now_s())
+                self._note(f"landing: {error}; retrying in {pause_s:g} s", 4)
+                self.telemetry.wait_for(lambda _s: False, pause_s, poll=self._drain_changes)
+                pause_s = min(pause_s * 2, 4.0)
+                if not self.telemetry.state().armed:
+                    self._airborne = False
+                    self._vehicle_left = "landed"
+                    return
 
     def _hold_here(self) -> None:
         state = self.telemetry.state()
@@ -838,9 +942,20 @@ class Flight:
             self._hold_by_mode()
 
     def _hold_by_mode(self) -> None:
-        try:
-            self._flavour.set_mode(self.commander, self._flavour.hold_mode,
-                                   self.telemetry.state().armed)
-            self._vehicle_left = "holding"
-        except (CommandDenied, LinkTimeout) as error:
-            self.log.event("hold_refused", reason=str(error))
+        """The vehicle's own hold mode (no setpoints needed), retried like landing."""
+        deadline = self.clock.deadline(SAFE_STOP_PERSIST_S / 2)
+        pause_s = self.vehicle.command_timeout_s
+        while True:
+            try:
+                self._flavour.set_mode(self.commander, self._flavour.hold_mode,
+                                       self.telemetry.state().armed)
+                self._vehicle_left = "holding"
+                return
+            except (CommandDenied, LinkTimeout) as error:
+                self.log.event("hold_refused", reason=str(error))
+                if deadline.expired():
+                    self._vehicle_left = ("in its control mode with setpoints stopping "
+                                          "(hold and land refused): its failsafe decides")
+                    return
+                self.telemetry.wait_for(lambda _s: False, pause_s, poll=self._drain_changes)
+                pause_s = min(pause_s * 2, 4.0)

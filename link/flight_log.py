@@ -41,10 +41,12 @@ class FlightLog:
 
     @property
     def path(self) -> Path:
+        """``flight.jsonl``."""
         return self.dir / LOG_NAME
 
     @property
     def tlog_path(self) -> Path:
+        """``flight.tlog``."""
         return self.dir / TLOG_NAME
 
     def event(self, kind: str, /, **fields: object) -> dict:
@@ -63,6 +65,7 @@ class FlightLog:
         return record
 
     def close(self) -> None:
+        """Close the log (later records are dropped)."""
         with self._lock:
             if not self._file.closed:
                 self._file.close()

@@ -77,6 +77,7 @@ class SetpointStream:
 
     @property
     def running(self) -> bool:
+        """Whether the stream thread is sending."""
         return self._thread is not None and self._thread.is_alive()
 
     def start(self) -> None:

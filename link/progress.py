@@ -44,10 +44,12 @@ class LiveProgress:
             self._live.stop()
 
     def update(self, **fields: object) -> None:
+        """Show the latest value of some fields (None leaves a field as it was)."""
         with self._lock:
             self._fields.update({k: v for k, v in fields.items() if v is not None})
 
     def note(self, text: str, severity: int = 6) -> None:
+        """Print one message above the live line, coloured by severity."""
         style = _SEVERITY_STYLE.get(severity, "")
         self.console.print(Text(text, style=style), highlight=False)
 

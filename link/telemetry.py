@@ -40,6 +40,8 @@ STREAM_RATES_HZ: dict[wire.Stream, float] = {
     wire.Stream.SYS_STATUS: 2.0,
     wire.Stream.BATTERY_STATUS: 1.0,
 }
+# Silences longer than this (vehicle s) are remembered for recent_gap_s.
+_GAP_RECORD_S = 0.2
 # The plot's flown track keeps one pose per this many vehicle seconds.
 _TRACK_PERIOD_S = 0.2
 
@@ -131,6 +133,7 @@ class Deadline:
         return max(0.0, self.at_s - self.clock.now_s())
 
     def expired(self) -> bool:
+        """Whether the deadline has passed (vehicle clock and the wall floor)."""
         return self.clock.now_s() >= self.at_s and time.monotonic() >= self._wall_floor
 
 
@@ -152,6 +155,7 @@ class VehicleState:
 
     @property
     def speed_m_s(self) -> float | None:
+        """Speed over ground and vertical together, m/s (None: no velocity yet)."""
         if self.velocity_m_s is None:
             return None
         vn, ve, vd = self.velocity_m_s
@@ -182,6 +186,9 @@ class Telemetry:
         self._track: list[tuple[float, NedSetpoint]] = []
         self._yaw_rad: float | None = None
         self._heartbeat_wall_s: float | None = None
+        self._heard_wall_s: float | None = None
+        # silences longer than _GAP_RECORD_S: (wall s when it ended, wall s it lasted)
+        self._gaps: collections.deque[tuple[float, float]] = collections.deque(maxlen=32)
         link.listen(self._on_event)
 
     # ------------------------------------------------------------ updates (reader thread)
@@ -189,6 +196,15 @@ class Telemetry:
     def _on_event(self, event: wire.Event) -> None:
         with self._cond:
             self._apply(event)
+            if self._heartbeat_wall_s is not None:
+                # any message of the bound vehicle proves the link (the wire drops other
+                # systems): one lost 1 Hz heartbeat on a lossy link is not a lost link
+                now = time.monotonic()
+                if self._heard_wall_s is not None:
+                    gap = now - self._heard_wall_s
+                    if gap * self.clock.rate > _GAP_RECORD_S:
+                        self._gaps.append((now, gap))
+                self._heard_wall_s = now
             self._cond.notify_all()
 
     def _note(self, kind: str, value: object, severity: int | None = None) -> None:
@@ -283,6 +299,32 @@ class Telemetry:
         # wall time scaled by the clock rate: correct even across the moment the
         # vehicle's clock first became known
         return None if beat is None else (time.monotonic() - beat) * self.clock.rate
+
+    def silence_s(self) -> float | None:
+        """Vehicle seconds since anything was heard from the vehicle (None: never heard).
+
+        The link-loss criterion: at the requested stream rates (10 Hz position) a lossy
+        link still delivers something every few tenths of a second, while a 1 Hz
+        heartbeat alone would call a link lost on a single dropped packet.
+        """
+        with self._cond:
+            heard = self._heard_wall_s
+        return None if heard is None else (time.monotonic() - heard) * self.clock.rate
+
+    def silence_wall_s(self) -> float:
+        """Wall seconds since anything was heard from the vehicle (0 if never)."""
+        with self._cond:
+            heard = self._heard_wall_s
+        return 0.0 if heard is None else time.monotonic() - heard
+
+    def recent_gap_s(self, within_s: float) -> float:
+        """The longest silence (vehicle s) that ended within the last ``within_s``."""
+        with self._cond:
+            gaps = list(self._gaps)
+        rate = self.clock.rate
+        now = time.monotonic()
+        return max((lasted * rate for ended, lasted in gaps
+                    if (now - ended) * rate <= within_s), default=0.0)
 
     def wait_for(self, predicate: Callable[[VehicleState], bool], timeout_s: float,
                  poll: Callable[[], None] | None = None) -> VehicleState | None:

@@ -16,6 +16,7 @@ results and streams by this module's own enums.
 from __future__ import annotations
 
 import enum
+import hashlib
 import os
 import struct
 import threading
@@ -75,6 +76,7 @@ class Result(enum.Enum):
 
     @classmethod
     def of(cls, value: int) -> Result:
+        """The result named by ``value`` (OTHER for one we do not know)."""
         try:
             return cls(value)
         except ValueError:
@@ -94,6 +96,7 @@ class Stream(enum.IntEnum):
     ESTIMATOR_STATUS = _mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS
     EKF_STATUS = _mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT
     CAMERA_IMAGE_CAPTURED = _mav.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED
+    CAMERA_CAPTURE_STATUS = _mav.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS
 
 
 class Landed(enum.Enum):
@@ -209,8 +212,16 @@ class ImageCaptured:
     source: str  # "camera_image_captured" or "camera_feedback"
 
 
+@dataclass(frozen=True, slots=True)
+class CaptureStatus:
+    """CAMERA_CAPTURE_STATUS: how many images the camera holds (the next index)."""
+
+    component_id: int
+    image_count: int
+
+
 Event = (Heartbeat | LocalPosition | Attitude | ClockSample | LandedState | Battery
-         | PositionEstimate | StatusText | CommandAck | ImageCaptured)
+         | PositionEstimate | StatusText | CommandAck | ImageCaptured | CaptureStatus)
 
 
 @dataclass(slots=True)
@@ -225,6 +236,40 @@ class WireStats:
 
 class WireError(OSError):
     """The connection could not be opened (the message says which and why)."""
+
+
+def _spec_order_check(mav):
+    """An incoming-signature check in the spec's order, for ``mav.check_signature``.
+
+    pymavlink's own check stores a stream's timestamp *before* comparing the hash, so
+    one forged packet with a huge timestamp would make every later genuine packet of
+    that stream look replayed (notes section 5). Here the hash is checked first and only
+    a correctly signed packet advances the stream.
+    """
+    unpack = struct.Struct("<IH").unpack
+
+    def check(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        signing = mav.signing
+        if hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6] != bytes(
+                msgbuf[-6:]):
+            return False
+        tlow, thigh = unpack(bytes(msgbuf[-12:-6]))
+        timestamp = tlow + (thigh << 32)
+        stream = (msgbuf[-13], src_system, src_component)
+        last = signing.stream_timestamps.get(stream)
+        if last is not None and timestamp <= last:
+            return False  # replayed
+        if last is None and timestamp + _NEW_STREAM_MAX_BEHIND < signing.timestamp:
+            return False  # a new stream more than a minute in the past
+        signing.stream_timestamps[stream] = timestamp
+        signing.timestamp = max(signing.timestamp, timestamp)
+        return True
+
+    return check
+
+
+_NEW_STREAM_MAX_BEHIND = 6_000_000
+"""10 us units: a new signed stream may start at most a minute behind our time."""
 
 
 def _split_baud(connection: str) -> tuple[str, int]:
@@ -251,6 +296,10 @@ def _autopilot(value: int) -> Autopilot:
     if value == _mav.MAV_AUTOPILOT_ARDUPILOTMEGA:
         return Autopilot.ARDUPILOT
     return Autopilot.OTHER
+
+
+_NOT_CLOCK_SAMPLES = frozenset({"LOCAL_POSITION_NED", "ATTITUDE", "CAMERA_IMAGE_CAPTURED"})
+"""LOCAL_POSITION_NED and ATTITUDE sample the clock themselves; see _decode."""
 
 
 def _decode(msg) -> list[Event]:
@@ -313,10 +362,15 @@ def _decode(msg) -> list[Event]:
                                  ok=msg.capture_result == 1,
                                  time_boot_s=msg.time_boot_ms / 1000.0,
                                  source="camera_image_captured"))
+    elif kind == "CAMERA_CAPTURE_STATUS":
+        out.append(CaptureStatus(component_id=comp, image_count=int(msg.image_count)))
     elif kind == "CAMERA_FEEDBACK":
         out.append(ImageCaptured(component_id=comp, index=int(msg.img_idx), ok=True,
                                  time_boot_s=None, source="camera_feedback"))
-    if boot_ms is not None and kind not in ("LOCAL_POSITION_NED", "ATTITUDE"):
+    # CAMERA_IMAGE_CAPTURED's time_boot_ms is when the image was taken, and a re-sent one
+    # (REQUEST_MESSAGE, a repeated sequence number) is old: as a clock sample it looked
+    # like a reboot and threw the clock-rate estimate (and every deadline) off.
+    if boot_ms is not None and kind not in _NOT_CLOCK_SAMPLES:
         out.append(ClockSample(boot_ms / 1000.0))
     return out
 
@@ -353,6 +407,15 @@ class Wire:
         if signing_key is not None:
             self._conn.setup_signing(signing_key, sign_outgoing=True,
                                      allow_unsigned_callback=None)
+            self._conn.mav.check_signature = _spec_order_check(self._conn.mav)
+        # UDP: remember who sent each datagram, so that once bound only the vehicle's
+        # address is heard and answered (pymavlink's udpin answers every sender)
+        self._peer: tuple[str, int] | None = None
+        self._last_addr: tuple[str, int] | None = None
+        self._addr_of_system: dict[int, tuple[str, int]] = {}
+        self._udp = isinstance(self._conn, mavutil.mavudp)
+        if self._udp:
+            self._conn.recv = self._recv_datagram
         self._reader = threading.Thread(target=self._read_loop, name="mavlink-reader",
                                         daemon=True)
 
@@ -383,8 +446,18 @@ class Wire:
         self._listeners.append(callback)
 
     def bind(self, system_id: int, component_ids: frozenset[int]) -> None:
-        """From now on hear only ``system_id``'s ``component_ids``."""
+        """From now on hear only ``system_id``'s ``component_ids``.
+
+        On UDP also only the address the vehicle spoke from: datagrams from any other
+        address are dropped unparsed (a second vehicle, a rogue sender with the
+        vehicle's ids, random bytes), and ours go to the vehicle alone.
+        """
         self._bound = (system_id, frozenset(component_ids))
+        if self._udp:
+            self._peer = self._addr_of_system.get(system_id)
+            if self._peer is not None and self._conn.udp_server:
+                self._conn.clients = {self._peer}
+                self._conn.clients_last_alive = {self._peer: time.time()}
         self._conn.target_system = system_id
         self._conn.target_component = AUTOPILOT_COMPONENT_ID
 
@@ -395,16 +468,48 @@ class Wire:
 
     @property
     def bound_system(self) -> int | None:
+        """The vehicle's system id once bound, else None."""
         return None if self._bound is None else self._bound[0]
 
+    @property
+    def peer(self) -> str | None:
+        """The vehicle's UDP address once bound (``host:port``), else None."""
+        return None if self._peer is None else f"{self._peer[0]}:{self._peer[1]}"
+
     # -------------------------------------------------------------- receiving
+
+    def _recv_datagram(self, n: int | None = None) -> bytes:
+        """mavudp.recv with the sender's address kept and, once bound, checked."""
+        conn = self._conn
+        try:
+            data, addr = conn.port.recvfrom(65535)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            return b""
+        except OSError:
+            return b""
+        if self._peer is not None and addr != self._peer:
+            self.stats.foreign += 1
+            return b""
+        mav = conn.mav
+        if addr != self._last_addr and mav.buf_len() > 0:
+            # bytes left from another sender's datagram (a truncated frame, garbage)
+            # must not swallow the start of this one, nor be credited to this sender
+            mav.buf = bytearray()
+            mav.buf_index = 0
+            mav.expected_length = _mav.HEADER_LEN_V1 + 2
+        self._last_addr = addr
+        if conn.udp_server and self._peer is None:
+            conn.clients.add(addr)
+            conn.clients_last_alive[addr] = time.time()
+        return data
 
     def _read_loop(self) -> None:
         conn = self._conn
         while not self._closed.is_set():
             try:
                 msg = conn.recv_match(blocking=True, timeout=_READ_POLL_S)
-            except (OSError, ValueError, struct.error, IndexError, TypeError):
+            except (OSError, ValueError, struct.error, IndexError, TypeError, KeyError,
+                    _mav.MAVError):
                 # corrupt bytes that slipped past the parser, a reset TCP socket...
                 self.stats.bad_data += 1
                 continue
@@ -416,6 +521,8 @@ class Wire:
                 continue
             self.stats.received += 1
             self._write_tlog(msg.get_msgbuf())
+            if self._udp and self._peer is None and self._last_addr is not None:
+                self._addr_of_system.setdefault(msg.get_srcSystem(), self._last_addr)
             if self._bound is not None:
                 system_id, comps = self._bound
                 if msg.get_srcSystem() != system_id or msg.get_srcComponent() not in comps:

@@ -1,0 +1,119 @@
+"""Captures under faults (issue 6): a failing camera is retried at the same pose, a
+capture that never succeeds is recorded as missing (continue or abort per config), and a
+confirmation lost on the way (camera fault or link outage) never doubles a photograph."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from mission.frames import Alignment, CloudPose
+from mission.path import read_path_csv
+from tests.integration.faults_support import (
+    SMALL_PATH,
+    assert_each_capture_once,
+    assert_landed_disarmed,
+    assert_no_image_twice,
+    dry,
+    flight_records,
+    fly,
+    logged_captures,
+    sim_events,
+    sim_log,
+    vehicle_config,
+)
+
+pytestmark = pytest.mark.integration
+TEST_TIMEOUT_S = 45
+SAME_POSE_M = 0.2
+
+
+def _planned_ned(row_index: int):
+    path = read_path_csv(SMALL_PATH)
+    align = Alignment.for_path(path.rows[0].position_m, 1.5, None, 0.0)
+    row = path.rows[row_index]
+    return align.to_ned(CloudPose(row.x_m, row.y_m, row.z_m, row.yaw_rad))
+
+
+def test_camera_that_always_fails_is_retried_at_the_pose_then_missing(tmp_path: Path):
+    """Every shot fails (p = 1: failed or confirmation lost). Failed shots are retried at
+    the same pose; a lost confirmation is recovered by index, never re-shot."""
+    config = vehicle_config(tmp_path, capture_retries=2, on_missing_capture="continue")
+    done, log_dir = fly(tmp_path, *dry("--camera-fail", "1.0", seed=5), config=config)
+    records = flight_records(log_dir)
+    sim = sim_log(log_dir)
+    shots = [r for r in sim if r["kind"] == "capture"]
+    captured = logged_captures(records)
+    missing = [r for r in records if r["event"] == "capture_missing"]
+    assert len(captured) + len(missing) == 4, "every capture row either confirmed or missing"
+    assert done.returncode == (0 if not missing else 1), done.stderr
+    for r in missing:
+        assert f"row {r['row']}" in done.stdout + done.stderr, "the summary lists it"
+    # each capture row: at most retries + 1 shots, all at the planned pose
+    by_row: dict[int, list[dict]] = {}
+    for shot in shots:
+        want = min((1, 2, 3, 4), key=lambda i: math.dist(
+            (shot["north_m"], shot["east_m"], shot["down_m"]),
+            (_planned_ned(i).north_m, _planned_ned(i).east_m, _planned_ned(i).down_m)))
+        by_row.setdefault(want, []).append(shot)
+        ned = _planned_ned(want)
+        assert math.dist((shot["north_m"], shot["east_m"], shot["down_m"]),
+                         (ned.north_m, ned.east_m, ned.down_m)) < SAME_POSE_M
+    assert all(len(v) <= 3 for v in by_row.values()), {k: len(v) for k, v in by_row.items()}
+    assert any(len(v) > 1 for v in by_row.values()), "some capture was retried"
+    assert_no_image_twice(sim, records)  # a lost confirmation was fetched, not re-shot
+    assert_landed_disarmed(sim)
+
+
+def test_missing_capture_continues_or_aborts_per_config(tmp_path: Path):
+    """No retries and a camera failing every shot: 'continue' flies every row and lists
+    the missing ones; 'abort' stops at the first and lands."""
+    results = {}
+    for policy in ("continue", "abort"):
+        sub = tmp_path / policy
+        sub.mkdir()
+        config = vehicle_config(sub, capture_retries=0, on_missing_capture=policy)
+        done, log_dir = fly(sub, *dry("--camera-fail", "1.0", seed=2), config=config)
+        results[policy] = (done, flight_records(log_dir), sim_log(log_dir))
+    done, records, sim = results["continue"]
+    missing = [r for r in records if r["event"] == "capture_missing"]
+    assert done.returncode == 1 and missing, done.stderr
+    waypoints = {r["row"] for r in records if r["event"] == "waypoint"}
+    assert waypoints == {0, 1, 2, 3, 4}, "continue: every row flown"
+    assert "missing at rows" in done.stderr
+    assert_no_image_twice(sim, records)
+    assert_landed_disarmed(sim)
+    done, records, sim = results["abort"]
+    missing = [r for r in records if r["event"] == "capture_missing"]
+    assert done.returncode == 1 and len(missing) == 1, done.stderr
+    assert "on_missing_capture is abort" in done.stderr
+    first_missing = missing[0]["row"]
+    waypoints = {r["row"] for r in records if r["event"] == "waypoint"}
+    assert max(waypoints) == first_missing, "abort: nothing flown after the missing one"
+    assert_landed_disarmed(sim)
+
+
+@pytest.mark.parametrize("seed", [3, 8])
+def test_lost_confirmations_and_outages_never_double_a_photo(tmp_path: Path, seed: int):
+    """Confirmations lost by the camera (p = 0.5) and two 2.5 s link outages across the
+    capture rows, with packet loss: each capture row is logged once and the camera holds
+    exactly one image per logged capture."""
+    done, log_dir = fly(tmp_path, *dry("--camera-fail", "0.5", "--loss", "0.1",
+                                       "--outage", "21:2.5", "--outage", "29:2.5", seed=seed))
+    records = flight_records(log_dir)
+    sim = sim_log(log_dir)
+    assert done.returncode in (0, 1), done.stderr
+    assert_no_image_twice(sim, records)
+    missing = {r["row"] for r in records if r["event"] == "capture_missing"}
+    assert_each_capture_once(records, rows=[r for r in (1, 2, 3, 4) if r not in missing])
+    assert_landed_disarmed(sim)
+    if done.returncode == 0:
+        assert len(logged_captures(records)) == 4
+    # the recovery path was exercised: a re-requested confirmation or a same-number retry
+    recovered = (sim_events(sim, "capture_repeat")
+                 + [r for r in sim_events(sim, "command") if r["command"] == 512
+                    and r["params"][0] == 263])
+    events = [r["event"] for r in records]
+    assert recovered or "link_lost" in events
