@@ -129,7 +129,9 @@ class Camera:
         if msg_id == M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED:
             wanted = int(index) if math.isfinite(index) else -1
             taken = [c for c in self.captures if c.result == 1]
-            match = [c for c in taken if c.image_index == wanted] or taken[-1:]
+            # A negative index asks for the newest image; an index never taken gets nothing
+            # (sending another image's confirmation would make a lost one look found).
+            match = taken[-1:] if wanted < 0 else [c for c in taken if c.image_index == wanted]
             if not match:
                 return lambda: None
             return lambda: self._confirm(match[0])
