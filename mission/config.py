@@ -382,7 +382,7 @@ def build(cls: type, data: dict, source: str) -> Any:
             raise ConfigError(f"{source}: missing key '{key}' ({spec['doc']})")
     unknown = sorted(str(k) for k in data if k not in known)
     if unknown:
-        raise ConfigError(f"{source}: unknown key '{unknown[0]}' (known: "
+        raise ConfigError(f"{source}: unknown key {unknown[0]!r} (known: "
                           f"{', '.join(sorted(known))})")
     return cls(**values)
 
@@ -416,7 +416,7 @@ def load_mission_config(path: Path) -> MissionConfig:
     source = str(path)
     for key in data:
         if key not in _MISSION_KEYS:
-            raise ConfigError(f"{source}: unknown key '{key}' (known: "
+            raise ConfigError(f"{source}: unknown key {str(key)!r} (known: "
                               f"{', '.join(_MISSION_KEYS)})")
     for key in _MISSION_KEYS:
         if key not in data:

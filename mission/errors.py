@@ -17,7 +17,14 @@ EXIT_INTERRUPTED = 130  # Ctrl-C, as shells report SIGINT
 
 
 class UserError(Exception):
-    """An error the user can fix; ``str()`` is a complete one-line message."""
+    """An error the user can fix; ``str()`` is a complete one-line message.
+
+    The message is folded onto one line here, once, so that no caller can spill a
+    multi-line dump (a quoted newline from an input file, say) into the terminal.
+    """
+
+    def __str__(self) -> str:
+        return one_line(super().__str__())
 
 
 class ConfigError(UserError, ValueError):
