@@ -75,6 +75,15 @@ class AutopilotTiming:
     estimate_ready_s: float = 5.0
     failsafe_land_after_s: float = 10.0
     gps_glitches: tuple[Window, ...] = ()
+    # Loss timeouts (COM_OF_LOSS_T, FS_GCS_TIMEOUT) never shorter than this many
+    # simulated seconds. At a high speed-up 1 s of vehicle time is a few ms of host time,
+    # and a host scheduling stall (GC, a busy core) is not something a real vehicle's link
+    # would see; the vehicle sets it to speed-up x 0.1 s, so it matters only above 10x.
+    min_link_loss_s: float = 0.0
+
+    def loss_timeout_s(self, configured_s: float) -> float:
+        """The configured loss timeout, stretched to cover a host stall at speed-up."""
+        return max(configured_s, self.min_link_loss_s)
 
 
 class Autopilot:
@@ -381,7 +390,8 @@ class Px4Autopilot(Autopilot):
 
     def offboard_signal_ok(self) -> bool:
         """A setpoint younger than COM_OF_LOSS_T arrived."""
-        return self.now_s - self.last_setpoint_s <= self.params.get("COM_OF_LOSS_T")
+        timeout_s = self.timing.loss_timeout_s(self.params.get("COM_OF_LOSS_T"))
+        return self.now_s - self.last_setpoint_s <= timeout_s
 
     def _refused_result(self) -> int:
         return R_TEMP
@@ -598,7 +608,7 @@ class ArduPilotAutopilot(Autopilot):
         if not enabled or self.last_gcs_s is None or not self.in_air():
             return
         silent_s = now_s - self.last_gcs_s
-        if silent_s < self.params.get("FS_GCS_TIMEOUT"):
+        if silent_s < self.timing.loss_timeout_s(self.params.get("FS_GCS_TIMEOUT")):
             self._gcs_failsafe_done = False
             return
         if self._gcs_failsafe_done:

@@ -30,6 +30,9 @@ from sim.wire import AUTOPILOT_COMPID, CAMERA_COMPID, SYSTEM_ID, mavlink, new_ma
 M = mavlink
 MAX_STEP_S = 0.05
 """Longest simulated time between two loop wake-ups (timers resolve to this)."""
+HOST_STALL_WALL_S = 0.1
+"""Longest host (wall-clock) stall a loss timeout is stretched to cover at speed-up
+(see ``AutopilotTiming.min_link_loss_s``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,7 +84,8 @@ class Simulator:
         self.battery = Battery(BatteryModel(sag_factor=sag))
         self.params = ParamStore(opts.flavour, opts.limits)
         timing = AutopilotTiming(opts.estimate_ready_s, opts.failsafe_land_after_s,
-                                 opts.gps_glitches)
+                                 opts.gps_glitches,
+                                 min_link_loss_s=opts.speedup * HOST_STALL_WALL_S)
         self.ap = make_autopilot(opts.flavour, self.vehicle, self.params, timing, self.say,
                                  self.event)
         if opts.flavour == "px4":
@@ -250,9 +254,11 @@ class Simulator:
                 now = self.clock.now_s()
                 if o.duration_s is not None and now >= o.duration_s:
                     break
-                self._advance(now)
+                # Read what arrived before advancing: after a host stall the socket holds
+                # setpoints sent in time, and advancing first would call them lost.
                 for data, addr in self.transport.receive():
                     self._datagram(data, addr, now)
+                self._advance(now)
                 if o.signing_key is not None:
                     refresh_outgoing(self.mav)
                     if self.mav_cam is not None:
