@@ -18,7 +18,8 @@ $(VENV)/.installed: pyproject.toml scripts/install-system-deps.sh
 # Plan, check and fly the demo scene in the simulator; results under out/.
 demo: setup
 	$(BIN)/plan-mission --config configs/demo.yaml --out out/plan --plot
-	$(BIN)/check-mission out/plan/path.csv --config configs/demo.yaml --cloud out/scene/church.ply
+	$(BIN)/check-mission out/plan/path.csv --config configs/demo.yaml --cloud out/scene/church.ply \
+	    --box 7.8 -0.45 2.3 16.2 -0.15 11.7 0
 	$(BIN)/fly-mission out/plan/path.csv --config configs/demo.yaml --dry-run --speedup $(SPEEDUP) --log-dir out/flight --plot
 
 test: setup
