@@ -20,11 +20,45 @@ class ClearanceIndex:
 
     ``reach_m``: points farther than this from the region the index was cropped to
     were left out, so a returned clearance is exact up to ``reach_m`` and means
-    "at least ``reach_m``" beyond it (``inf`` when nothing was cropped).
+    "at least ``reach_m``" beyond it (``inf`` when nothing was cropped). A query a
+    distance ``d`` outside the region is exact only up to ``reach_m - d`` (a point
+    farther from the region may have been left out), and is capped there.
     """
 
     tree: cKDTree
     reach_m: float
+    region_min_m: np.ndarray | None = None
+    region_max_m: np.ndarray | None = None
+
+
+def in_box(points_m: np.ndarray, lo_m: np.ndarray, hi_m: np.ndarray) -> np.ndarray:
+    """(n,) bool: the points (n, 3) lie in the axis-aligned box [lo, hi] (bounds included).
+
+    Column by column: about four times faster than ``((p >= lo) & (p <= hi)).all(1)`` on
+    a C-ordered (n, 3) array, whose reductions run over a length-3 axis.
+
+    >>> in_box(np.array([[0.0, 0, 0], [2, 0, 0]]), np.zeros(3), np.ones(3)).tolist()
+    [True, False]
+    """
+    p = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    mask = p[:, 0] >= lo_m[0]
+    mask &= p[:, 0] <= hi_m[0]
+    for a in (1, 2):
+        column = p[:, a]
+        mask &= column >= lo_m[a]
+        mask &= column <= hi_m[a]
+    return mask
+
+
+def bounds_m(points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(3,), (3,) the axis-aligned bounds of (n, 3) points, column by column (fast).
+
+    >>> [b.tolist() for b in bounds_m(np.array([[0.0, 5, 1], [2, -1, 1]]))]
+    [[0.0, -1.0, 1.0], [2.0, 5.0, 1.0]]
+    """
+    p = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    return (np.array([p[:, a].min() for a in range(3)]),
+            np.array([p[:, a].max() for a in range(3)]))
 
 
 def clearance_index(points: np.ndarray, region_min_m: np.ndarray | None = None,
@@ -39,12 +73,16 @@ def clearance_index(points: np.ndarray, region_min_m: np.ndarray | None = None,
     if region_min_m is not None and math.isfinite(reach_m):
         lo = np.asarray(region_min_m, dtype=float) - reach_m
         hi = np.asarray(region_max_m, dtype=float) + reach_m
-        points = points[((points >= lo) & (points <= hi)).all(axis=1)]
+        points = points[in_box(points, lo, hi)]
     else:
         reach_m = math.inf
     if len(points) == 0:  # nothing near: every query is "at least reach"
         points = np.full((1, 3), 1e12)
-    return ClearanceIndex(cKDTree(points, balanced_tree=False, compact_nodes=False), reach_m)
+    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+    if not math.isfinite(reach_m):
+        return ClearanceIndex(tree, reach_m)
+    return ClearanceIndex(tree, reach_m, np.asarray(region_min_m, dtype=float),
+                          np.asarray(region_max_m, dtype=float))
 
 
 def _as_index(tree_or_points: ClearanceIndex | cKDTree | np.ndarray) -> ClearanceIndex:
@@ -59,7 +97,8 @@ def clearance_m(tree_or_points: ClearanceIndex | cKDTree | np.ndarray,
                 positions_m: np.ndarray) -> np.ndarray:
     """(n,) distance from each of ``positions_m`` (n, 3) to the nearest obstacle point.
 
-    Capped at the index's ``reach_m`` (a cropped index cannot see farther).
+    Capped at the index's ``reach_m`` (a cropped index cannot see farther), less how
+    far the position lies outside the cropped region.
 
     >>> clearance_m(np.array([[0.0, 0.0, 0.0]]), np.array([[3.0, 4.0, 0.0]])).tolist()
     [5.0]
@@ -69,7 +108,12 @@ def clearance_m(tree_or_points: ClearanceIndex | cKDTree | np.ndarray,
     if len(positions) == 0:
         return np.zeros(0)
     distance, _ = index.tree.query(positions, k=1, distance_upper_bound=index.reach_m)
-    return np.minimum(distance, index.reach_m)
+    cap = np.full(len(positions), index.reach_m)
+    if index.region_min_m is not None:
+        outside = np.maximum(np.maximum(index.region_min_m - positions,
+                                        positions - index.region_max_m), 0.0)
+        cap = np.maximum(cap - np.linalg.norm(outside, axis=1), 0.0)
+    return np.minimum(distance, cap)
 
 
 def segment_clearance_m(tree_or_points: ClearanceIndex | cKDTree | np.ndarray,

@@ -20,7 +20,9 @@ import numpy as np
 
 from mission.clearance import ClearanceIndex, clearance_m
 from mission.config import Camera
-from planner.grid import Grid, rays_blocked
+from planner.cells import PlaneSamples
+from planner.grid import Grid, Surround, rays_blocked, region_surround
+from planner.plane import Plane
 
 NAMES = {
     "P1": "clearance",
@@ -139,10 +141,22 @@ class OcclusionSettings:
     """The last ``surface_skip * ransac_distance_m`` of a ray is not tested: the plane's
     own noisy points (outliers of the RANSAC fit) sit there."""
     max_hidden_share: float = 0.0
-    """Share of a cell's interior samples that may test as hidden. Samples on the
-    region's edge (where the plane meets a reveal or a frame) are not tested by P5: they
-    are seen at grazing incidence and test as hidden at the scan's noise level from any
-    pose. The plan's verification counts every plane point, edges included."""
+    """Share of a view's samples that may test as hidden."""
+    standing_share: float = 0.15
+    """A voxel whose obstacle points spread (std) along the plane normal by at least this
+    share of the voxel edge stands on the plane (a reveal, a frame's side: points spread
+    uniformly over a voxel give 0.29) rather than facing the camera (a noisy surface
+    across the view: the noise, about 0.08 of a 0.2 m voxel)."""
+
+
+def occlusion_surround(plane: Plane, samples: PlaneSamples, voxel_m: float, band_m: float,
+                       settings: OcclusionSettings = OcclusionSettings()) -> Surround:
+    """The region's outline for the ray tests: ``band_m`` the scan's noise band (the
+    RANSAC inlier distance), the inliers' spacing from the plane raster ``samples``."""
+    spacing = samples.pixel_m / math.sqrt(max(float(np.median(samples.count)), 1.0))
+    return region_surround(plane.origin_m, plane.u, plane.v, plane.normal, plane.uv_m,
+                           spacing, band_m, settings.point_radius_m,
+                           settings.standing_share * voxel_m)
 
 
 def occlusion_skip_m(plane_tolerance_m: float,

@@ -1,13 +1,18 @@
-"""The voxel occupancy grid, its distance transform and the fast line-of-sight tests.
+"""The voxel occupancy grid, its free space, the region's outline and the fast line-of-sight
+and ray tests.
 
 One grid at ``voxel_size_m`` covers the flight volume and the plane of interest with a
 margin. ``occupied`` marks voxels holding any cloud point; ``occluder`` the same without
-the plane's own inliers (what can block a view, P5). The Euclidean distance transform of
-``occupied`` gives, for each voxel centre, the distance to the nearest occupied voxel
-centre; a point anywhere in a voxel is then at least ``edt - 2 * half_diagonal`` from
-every cloud point. ``free`` keeps the voxels where that bound leaves the clearance
-epsilon plus half a sampling step, inside the flight volume: any straight segment whose
-samples (at ``step_m``) all fall in free voxels keeps epsilon everywhere.
+the plane's own inliers (what can block a view, P5). A voxel is ``free`` (inside the
+flight volume) when no occupied voxel lies in the cube of ``h`` voxels around it, ``h``
+chosen so that every voxel centre outside the cube is at least ``epsilon + 2 *
+half_diagonal + step / 2`` away (chessboard distance never exceeds Euclidean distance):
+a point anywhere in a free voxel is then at least epsilon plus half a sampling step from
+every cloud point, and any straight segment whose samples (at ``step_m``) all fall in
+free voxels keeps epsilon everywhere. The cube is a separable maximum filter (three 1-D
+passes), about eight times faster than a Euclidean distance transform; it is more
+conservative along diagonals, and what it rejects is checked exactly (KD-tree) where it
+matters (``segments_clear``, the path search).
 
 Space the scan never saw is not known to be free. The planner flies only inside the
 flight volume (the config's, else the cloud's bounding box less the clearance) and
@@ -22,7 +27,75 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from mission.clearance import ClearanceIndex, clearance_m
+from mission.clearance import ClearanceIndex, bounds_m, clearance_m
+
+
+@dataclass(frozen=True, slots=True)
+class Surround:
+    """Where the plane of interest meets what stands around it (a reveal, a frame), for
+    the ray tests (P5).
+
+    origin_m, u, v, normal (3,): the plane's frame; lo_uv_m (2,) the lower corner of
+    the raster, pixel_m its pixel; signed_m (a, b) float32 the signed in-plane distance
+    from each pixel centre to the region's outline (positive inside the region, where
+    the plane's inliers are); band_m: obstacle points whose projection lies within this
+    of the outline belong to the surround's surface (the scan's noise spreads them over
+    the band); tolerance_m: how far outside the outline a ray may pass and still be
+    "over the region".
+    """
+
+    origin_m: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    normal: np.ndarray
+    lo_uv_m: np.ndarray
+    pixel_m: float
+    signed_m: np.ndarray
+    band_m: float
+    tolerance_m: float
+    standing_spread_m: float
+    """A voxel whose obstacle points spread (std) at least this much along the plane
+    normal holds a surface standing on the plane (a reveal), not one facing the camera."""
+
+    def signed_distance_m(self, points_m: np.ndarray) -> np.ndarray:
+        """(n,) signed in-plane distance of the points' projections to the outline (m;
+        far outside the raster: -inf)."""
+        d = np.asarray(points_m, dtype=float).reshape(-1, 3) - self.origin_m
+        uv = np.column_stack([d @ self.u, d @ self.v])
+        index = np.floor((uv - self.lo_uv_m) / self.pixel_m).astype(np.int64)
+        shape = np.array(self.signed_m.shape)
+        ok = ((index >= 0) & (index < shape)).all(axis=1)
+        out = np.full(len(uv), -np.inf)
+        out[ok] = self.signed_m[index[ok, 0], index[ok, 1]]
+        return out
+
+
+def region_surround(origin_m: np.ndarray, u: np.ndarray, v: np.ndarray, normal: np.ndarray,
+                    uv_m: np.ndarray, spacing_m: float, band_m: float, tolerance_m: float,
+                    standing_spread_m: float) -> Surround:
+    """The outline of the region held by the plane's inliers (uv_m (k, 2)), as a signed
+    distance raster.
+
+    The raster's pixel is 1.5 x the inliers' mean spacing ``spacing_m`` (at least a
+    quarter of the band): a pixel holding no inlier inside the region is then rare, and
+    a 3 x 3 closing fills those. Inside distances are to the nearest outside pixel
+    centre less half a pixel, and the other way round outside. The band is widened by
+    one pixel: the raster places the outline to within half a pixel either way.
+    """
+    pixel = max(1.5 * spacing_m, band_m / 4)
+    lo = uv_m.min(axis=0) - 2 * pixel
+    index = np.floor((uv_m - lo) / pixel).astype(np.int64)
+    shape = tuple(index.max(axis=0) + 3)
+    raster = np.zeros(shape, dtype=bool)
+    raster[index[:, 0], index[:, 1]] = True
+    raster = ndimage.binary_closing(raster, structure=np.ones((3, 3), dtype=bool))
+    inside = ndimage.distance_transform_edt(raster) * pixel - pixel / 2
+    outside = ndimage.distance_transform_edt(~raster) * pixel - pixel / 2
+    signed = np.where(raster, inside, -outside).astype(np.float32)
+    signed.setflags(write=False)
+    return Surround(np.asarray(origin_m, float), np.asarray(u, float), np.asarray(v, float),
+                    np.asarray(normal, float), lo, pixel, signed, band_m + pixel,
+                    tolerance_m, standing_spread_m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,7 +103,7 @@ class Grid:
     """A voxel grid over the cloud frame.
 
     origin_m (3,) the lower corner of voxel (0, 0, 0); voxel_m its edge; occupied,
-    occluder, free (nx, ny, nz) bool; edt_m (nx, ny, nz) float32; flight_min_m,
+    occluder, free (nx, ny, nz) bool; flight_min_m,
     flight_max_m (3,) the flight volume; clearance_m epsilon; step_m the sampling step
     of segment tests.
     """
@@ -40,7 +113,6 @@ class Grid:
     occupied: np.ndarray
     occluder: np.ndarray
     free: np.ndarray
-    edt_m: np.ndarray
     flight_min_m: np.ndarray
     flight_max_m: np.ndarray
     clearance_m: float
@@ -49,6 +121,8 @@ class Grid:
     """(q,) sorted flat voxel index of every occluder point (for exact ray tests)."""
     occluder_points_m: np.ndarray
     """(q, 3) the occluder points in that order."""
+    surround: Surround | None = None
+    """The plane region's outline, when the ray tests should know it (``rays_blocked``)."""
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -87,20 +161,65 @@ class Grid:
         return ((p >= self.flight_min_m) & (p <= self.flight_max_m)).all(axis=-1)
 
 
+def _cube_half(distance_m: float, voxel_m: float) -> int:
+    """Half size (voxels) of the cube that must be empty around a voxel for every voxel
+    centre outside it to lie at least ``distance_m`` away.
+
+    Outside a cube of half size h the nearest voxel centre is h + 1 voxels away along an
+    axis, and at least that far in any direction (chessboard <= Euclidean distance).
+
+    >>> _cube_half(0.9964, 0.2), _cube_half(1.0, 0.2)
+    (4, 4)
+    """
+    return max(0, math.ceil(distance_m / voxel_m) - 1)
+
+
+def _voxel_order(keys: np.ndarray) -> np.ndarray:
+    """(n,) a stable order sorting the non-negative int ``keys`` (n,).
+
+    Least-significant-digit radix sort on two 16-bit digits: numpy's stable argsort is a
+    radix sort for 16-bit integers (linear time), about three times faster here than
+    the merge sort it uses on wider keys.
+
+    >>> _voxel_order(np.array([70000, 3, 65539, 3])).tolist()
+    [1, 3, 2, 0]
+    """
+    keys = np.asarray(keys)
+    if len(keys) == 0 or int(keys.max()) >= 2 ** 32:
+        return np.argsort(keys, kind="stable")
+    low = np.argsort((keys & 0xFFFF).astype(np.uint16), kind="stable")
+    if int(keys.max()) < 2 ** 16:
+        return low
+    high = np.argsort((keys[low] >> 16).astype(np.uint16), kind="stable")
+    return low[high]
+
+
 def default_flight_volume(points_m: np.ndarray, clearance_m: float) -> tuple[np.ndarray,
                                                                              np.ndarray]:
     """The cloud's bounding box less the clearance on every side."""
-    return points_m.min(axis=0) + clearance_m, points_m.max(axis=0) - clearance_m
+    lo, hi = bounds_m(points_m)
+    return lo + clearance_m, hi - clearance_m
 
 
 def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
                clearance_m: float, flight_min_m: np.ndarray, flight_max_m: np.ndarray,
-               also_cover_min_m: np.ndarray, also_cover_max_m: np.ndarray) -> Grid:
-    """Occupancy, occluders, distance transform and free space.
+               also_cover_min_m: np.ndarray, also_cover_max_m: np.ndarray,
+               view_min_m: np.ndarray | None = None,
+               view_max_m: np.ndarray | None = None,
+               surround: Surround | None = None) -> Grid:
+    """Occupancy, occluders and free space.
 
     points_m (n, 3) the whole cloud; plane_index (k,) the plane's inliers (not
     occluders); the grid covers the flight volume and ``also_cover`` (the plane) with a
-    margin that holds every point able to matter for the clearance.
+    margin that holds every point able to matter for the clearance. ``view_min_m`` /
+    ``view_max_m`` bound every view ray that will be tested (the cameras and the plane):
+    occluders outside that box are left out of the ray tests (default: the whole grid).
+    ``surround`` is kept for the ray tests (see ``rays_blocked``).
+
+    One pass over the cloud: each point's voxel index is computed once (column by
+    column, truncation of non-negative values); occupancy is a flat boolean scatter, no
+    ``np.unique``; only the occluders inside the view box are sorted by voxel (for the
+    exact ray tests); free space is a cube dilation of the occupancy (see the module).
     """
     step = voxel_m / 2
     half_diag = voxel_m * math.sqrt(3) / 2
@@ -108,33 +227,53 @@ def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
     lo = np.minimum(flight_min_m, also_cover_min_m) - reach
     hi = np.maximum(flight_max_m, also_cover_max_m) + reach
     shape = tuple(int(s) for s in np.ceil((hi - lo) / voxel_m).astype(int))
-    scaled = (points_m - lo) * (1.0 / voxel_m)
-    inside = ((scaled >= 0) & (scaled < np.array(shape))).all(axis=1)
-    index = scaled.astype(np.int32)
-    flat = (index[:, 0] * np.int32(shape[1]) + index[:, 1]) * np.int32(shape[2]) + index[:, 2]
+    points = np.asarray(points_m, dtype=float)
+    inv = 1.0 / voxel_m
+    inside = np.ones(len(points), dtype=bool)
+    in_view = np.ones(len(points), dtype=bool)
+    if view_min_m is not None:
+        view_lo = (np.asarray(view_min_m) - voxel_m - lo) * inv
+        view_hi = (np.asarray(view_max_m) + voxel_m - lo) * inv
+    columns = []
+    for a in range(3):
+        scaled = (points[:, a] - lo[a]) * inv
+        inside &= scaled >= 0
+        inside &= scaled < shape[a]
+        if view_min_m is not None:
+            in_view &= scaled >= view_lo[a]
+            in_view &= scaled <= view_hi[a]
+        columns.append(scaled)
+    wide = np.int64 if int(np.prod(shape)) >= 2 ** 31 else np.int32
+
+    def voxel_of(index: np.ndarray) -> np.ndarray:
+        ix, iy, iz = (c[index].astype(wide) for c in columns)
+        return (ix * wide(shape[1]) + iy) * wide(shape[2]) + iz
+
     occupied = np.zeros(int(np.prod(shape)), dtype=bool)
-    occupied[flat[inside]] = True
+    occupied[voxel_of(np.flatnonzero(inside))] = True
+    in_view &= inside
+    in_view[np.asarray(plane_index, dtype=np.int64)] = False  # the plane's own points
+    chosen = np.flatnonzero(in_view)
+    keys = voxel_of(chosen)
     occluder = np.zeros_like(occupied)
-    inside[plane_index] = False
-    keys = flat[inside]
     occluder[keys] = True
-    order = np.argsort(keys, kind="stable")
+    order = _voxel_order(keys)
+    occluder_points = np.take(points, chosen[order], axis=0)
     keys = keys[order].astype(np.int64)
-    occluder_points = points_m[inside][order]
     occupied = occupied.reshape(shape)
     occluder = occluder.reshape(shape)
-    if occupied.any():
-        edt = ndimage.distance_transform_edt(~occupied, sampling=voxel_m).astype(np.float32)
-    else:
-        edt = np.full(shape, np.inf, dtype=np.float32)
+    need = clearance_m + 2 * half_diag + step / 2
+    near = ndimage.maximum_filter(occupied, size=2 * _cube_half(need, voxel_m) + 1,
+                                  mode="constant", cval=False)
     centres = [lo[a] + (np.arange(shape[a]) + 0.5) * voxel_m for a in range(3)]
     in_volume = [(c >= flight_min_m[a]) & (c <= flight_max_m[a]) for a, c in enumerate(centres)]
     volume = in_volume[0][:, None, None] & in_volume[1][None, :, None] & in_volume[2][None, None]
-    free = volume & (edt >= clearance_m + 2 * half_diag + step / 2)
-    for a in (occupied, occluder, free, edt, keys, occluder_points):
+    free = volume & ~near
+    for a in (occupied, occluder, free, keys, occluder_points):
         a.setflags(write=False)
-    return Grid(lo, voxel_m, occupied, occluder, free, edt, np.asarray(flight_min_m, float),
-                np.asarray(flight_max_m, float), clearance_m, step, keys, occluder_points)
+    return Grid(lo, voxel_m, occupied, occluder, free, np.asarray(flight_min_m, float),
+                np.asarray(flight_max_m, float), clearance_m, step, keys, occluder_points,
+                surround)
 
 
 def _samples(a: np.ndarray, b: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +293,10 @@ def segments_clear(grid: Grid, exact: ClearanceIndex | None, a_m: np.ndarray,
 
     Samples in free voxels pass on the grid's bound; the others (near obstacles or near
     the ends, which may sit closer to obstacles than the grid's bound allows) are checked
-    exactly against ``exact`` when they lie inside its cropped region.
+    exactly against ``exact`` when they lie inside its cropped region, and must keep
+    epsilon plus one sampling step: then every point of the segment keeps epsilon plus
+    half a step, which is what an independent check sampling at the same step (the plan
+    verification: sample distance less half the spacing) can confirm.
     """
     a = np.asarray(a_m, dtype=float).reshape(-1, 3)
     b = np.asarray(b_m, dtype=float).reshape(-1, 3)
@@ -164,7 +306,7 @@ def segments_clear(grid: Grid, exact: ClearanceIndex | None, a_m: np.ndarray,
     ok = grid.lookup(grid.free, samples, outside=False)
     doubt = ~ok & grid.in_flight_volume(samples)
     if exact is not None and doubt.any():
-        need = grid.clearance_m + grid.step_m / 2
+        need = grid.clearance_m + grid.step_m
         if exact.reach_m >= need:
             ok[doubt] = clearance_m(exact, samples[doubt]) >= need
     clear = np.ones(len(a), dtype=bool)
@@ -179,6 +321,19 @@ def rays_blocked(grid: Grid, origins_m: np.ndarray, targets_m: np.ndarray,
     Rays are first walked through the occluder voxels (at ``step_m``); only rays that
     meet one are tested exactly against the points in the voxels they met. The last
     ``skip_m`` before the target is not tested (the target's own surface and its noise).
+
+    With ``grid.surround``, a point of the surround's surface does not block a ray that
+    runs over the region beside it. Such a point projects within ``band_m`` of the
+    region's outline and its voxel's points stand on the plane (spread along the normal:
+    a reveal, not a surface facing the camera); the ray, where it passes the point and a
+    voxel edge further toward the camera, is over the region (no more than
+    ``tolerance_m`` outside the outline): it runs beside the surround, not across it. A
+    ray to a point at the region's edge runs almost parallel to the reveal for as long
+    as the reveal is deep; point samples of that surface, spread by the scan's noise
+    over a band a few centimetres wide, would otherwise block it although it never
+    crosses the surface. A ray that enters the recess from beyond the outline (an
+    oblique view from the reveal's far side) crosses the outline where it meets the
+    reveal, and stays blocked.
     """
     o = np.asarray(origins_m, dtype=float).reshape(-1, 3)
     t = np.asarray(targets_m, dtype=float).reshape(-1, 3)
@@ -191,17 +346,21 @@ def rays_blocked(grid: Grid, origins_m: np.ndarray, targets_m: np.ndarray,
     unit = direction / np.maximum(length, 1e-12)[:, None]
     steps = int(np.ceil(usable.max() / grid.step_m)) + 1
     rows = max(1, chunk // steps)
-    ts = np.arange(steps) * grid.step_m
-    shape = np.array(grid.shape)
+    ts = (np.arange(steps) * (grid.step_m / grid.voxel_m)).astype(np.float32)
+    shape = grid.shape
     occl = grid.occluder.ravel()
+    start_v = ((o - grid.origin_m) / grid.voxel_m).astype(np.float32)  # voxel units
+    unit_v = unit.astype(np.float32)
     for s in range(0, len(o), rows):
         e = min(len(o), s + rows)
-        pts = o[s:e, None, :] + ts[None, :, None] * unit[s:e, None, :]
-        valid = ts[None, :] <= usable[s:e, None]
-        idx = np.floor((pts - grid.origin_m) / grid.voxel_m).astype(np.int64)
-        inside = valid & ((idx >= 0) & (idx < shape)).all(axis=2)
-        flat = np.where(inside, (idx[..., 0] * shape[1] + idx[..., 1]) * shape[2]
-                        + idx[..., 2], 0)
+        valid = ts[None, :] <= (usable[s:e, None] / grid.voxel_m)
+        flat = np.zeros(valid.shape, dtype=np.int64)
+        inside = valid
+        for a in range(3):  # one axis at a time: (rays, steps) float32 / int64 planes
+            i = np.floor(start_v[s:e, a, None] + ts[None, :] * unit_v[s:e, a, None])
+            inside = inside & (i >= 0) & (i < shape[a])
+            flat = flat * shape[a] + i.astype(np.int64)
+        flat[~inside] = 0
         hit = inside & occl[flat]
         ray, _ = np.nonzero(hit)
         if len(ray) == 0:
@@ -212,11 +371,50 @@ def rays_blocked(grid: Grid, origins_m: np.ndarray, targets_m: np.ndarray,
         last = np.searchsorted(grid.occluder_keys, pair[:, 1], side="right")
         count = last - first
         owner = np.repeat(pair[:, 0], count) + s
-        start = np.repeat(first - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
-        point = grid.occluder_points_m[start + np.arange(count.sum())]
+        point_index = _ranges(first, count)
+        point = grid.occluder_points_m[point_index]
         rel = point - o[owner]
         along = np.clip(np.einsum("ij,ij->i", rel, unit[owner]), 0.0, usable[owner])
         miss = np.linalg.norm(rel - along[:, None] * unit[owner], axis=1)
-        close = miss < radius_m
+        close = np.flatnonzero(miss < radius_m)
+        if grid.surround is not None and len(close):
+            ray = owner[close]
+            near = o[ray] + along[close, None] * unit[ray]
+            back = o[ray] + np.maximum(along[close] - grid.voxel_m, 0.0)[:, None] * unit[ray]
+            close = close[~_beside_surround(grid, grid.surround, point[close],
+                                            point_index[close], near, back)]
         blocked[np.unique(owner[close])] = True
     return blocked
+
+
+def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """The concatenated index ranges first[i] .. first[i] + count[i] - 1."""
+    start = np.repeat(first - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
+    return start + np.arange(int(count.sum()))
+
+
+def _beside_surround(grid: Grid, surround: Surround, points_m: np.ndarray,
+                     point_index: np.ndarray, ray_near_m: np.ndarray,
+                     ray_back_m: np.ndarray) -> np.ndarray:
+    """(h,) bool: the obstacle points (h, 3) (indices into the occluder arrays) belong to
+    the surround's surface and the ray passes them over the region: where it passes
+    (ray_near_m) and a voxel edge further toward the camera (ray_back_m), so that it
+    does not cross the outline there."""
+    result = np.abs(surround.signed_distance_m(points_m)) <= surround.band_m
+    result &= surround.signed_distance_m(ray_near_m) >= -surround.tolerance_m
+    result &= surround.signed_distance_m(ray_back_m) >= -surround.tolerance_m
+    if not result.any():
+        return result
+    keys = grid.occluder_keys[point_index[result]]
+    cells, which = np.unique(keys, return_inverse=True)
+    first = np.searchsorted(grid.occluder_keys, cells, side="left")
+    count = np.searchsorted(grid.occluder_keys, cells, side="right") - first
+    members = grid.occluder_points_m[_ranges(first, count)]
+    depth = (members - surround.origin_m) @ surround.normal
+    owner = np.repeat(np.arange(len(cells)), count)
+    mean = np.bincount(owner, weights=depth) / count
+    spread = np.sqrt(np.maximum(np.bincount(owner, weights=depth ** 2) / count - mean ** 2,
+                                0.0))
+    standing = spread >= surround.standing_spread_m
+    result[np.flatnonzero(result)] = standing[which]
+    return result

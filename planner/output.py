@@ -109,7 +109,7 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
     if verification is not None:
         doc["verification"] = {
             "passed": verification.passed, "failures": list(verification.failures),
-            "coverage": verification.coverage, "coverage_strict": verification.coverage_strict,
+            "coverage": verification.coverage,
             "covered_points": verification.covered_points,
             "tested_points": verification.total_points,
             "image_groups": verification.components,

@@ -13,10 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mission.clearance import ClearanceIndex, clearance_index, clearance_m
+from mission.clearance import ClearanceIndex, bounds_m, clearance_index, clearance_m
 from mission.config import MissionConfig
 from mission.errors import ConfigError, InputError
 from planner.cells import Cells, PlaneSamples, decompose, sample_plane
+from planner.constraints import occlusion_surround
 from planner.grid import Grid, build_grid, default_flight_volume
 from planner.paths import FlightPath, build_flight_path
 from planner.plane import Plane, fit_plane
@@ -112,11 +113,13 @@ def plan_mission(points_m: np.ndarray, config: MissionConfig,
     if not ((start >= fmin) & (start <= fmax)).all():
         raise InputError(f"start_m {list(p.start_m)} is outside the flight volume "
                          f"{fmin.round(2).tolist()} .. {fmax.round(2).tolist()}")
-    inliers = points_m[plane.inlier_index]
-    grid = build_grid(points_m, plane.inlier_index, p.voxel_size_m, p.clearance_m, fmin, fmax,
-                      inliers.min(axis=0), inliers.max(axis=0))
-    reach = p.clearance_m + 2 * grid.half_diagonal_m + grid.step_m + grid.voxel_m
+    inlier_lo, inlier_hi = bounds_m(points_m[plane.inlier_index])
     region_lo, region_hi = candidate_region(plane, cells, config)
+    surround = occlusion_surround(plane, samples, p.voxel_size_m, p.ransac_distance_m)
+    grid = build_grid(points_m, plane.inlier_index, p.voxel_size_m, p.clearance_m, fmin, fmax,
+                      inlier_lo, inlier_hi, np.minimum(region_lo, inlier_lo),
+                      np.maximum(region_hi, inlier_hi), surround)
+    reach = p.clearance_m + 2 * grid.half_diagonal_m + grid.step_m + grid.voxel_m
     exact = clearance_index(points_m, region_lo, region_hi, reach)
     start_clear = float(clearance_m(exact, start[None])[0])
     if start_clear < p.clearance_m:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mission.clearance import in_box
 from mission.config import OrientedBox, PlannerParams
 from mission.errors import InputError
 
@@ -67,14 +68,23 @@ class Plane:
 
 
 def box_mask(points_m: np.ndarray, box: OrientedBox) -> np.ndarray:
-    """(n,) bool: which points lie in the oriented box (turned by yaw about its centre)."""
+    """(n,) bool: which points lie in the oriented box (turned by yaw about its centre).
+
+    The box's axis-aligned bounds are tested first, column by column; only the points
+    inside them are turned into the box's frame.
+    """
     lo, hi = np.array(box.min_m), np.array(box.max_m)
     centre = (lo + hi) / 2
-    c, s = np.cos(box.yaw_rad), np.sin(box.yaw_rad)
-    d = points_m - centre
-    local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
     half = (hi - lo) / 2
-    return (np.abs(local) <= half).all(axis=1)
+    c, s = np.cos(box.yaw_rad), np.sin(box.yaw_rad)
+    reach = np.array([abs(c) * half[0] + abs(s) * half[1], abs(s) * half[0] + abs(c) * half[1],
+                      half[2]])
+    mask = in_box(points_m, centre - reach, centre + reach)
+    index = np.flatnonzero(mask)
+    d = points_m[index] - centre
+    local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+    mask[index] = (np.abs(local) <= half).all(axis=1)
+    return mask
 
 
 def _tls(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

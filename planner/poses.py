@@ -4,7 +4,8 @@ Candidates sit in front of each cell: at distances from the one where the image 
 holds the cell up to ``max_distance_m``, shifted along and up the wall over the slack
 the larger image leaves, yaw facing the cell's centre. P1, P2, P3, P4 and "the cell
 lies in the image" are evaluated for all candidates at once; P5 (ray tests, the costly
-one) only for the best remaining candidate of each unresolved cell, round by round.
+one) only for the best remaining candidates of each unresolved cell, round by round
+(one, then two, four, ... per round: few rounds when a cell needs many tries).
 
 The cost (dimensionless, lower is better) is the sum of the shares of each allowed
 budget a pose uses: worst GSD / max GSD (P3), view angle / max view angle (P2), plus a
@@ -172,7 +173,9 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
     yaw = C.yaw_facing(pos, g[owner])
     m = len(pos)
     margins = {k: np.full(m, np.nan) for k in ALL}
-    margins["P1"] = C.p1_clearance_margin(index, grid, pos, params.clearance_m)
+    # one path sampling step more than epsilon: the paths leaving the pose must keep it
+    # at every sample (see ``grid.segments_clear``)
+    margins["P1"] = C.p1_clearance_margin(index, grid, pos, params.clearance_m + grid.step_m)
     margins["P2"] = C.p2_view_angle_margin(pos, g[owner], plane.normal,
                                            params.max_view_angle_rad)
     margins["P7"] = C.p7_cell_margin(pos, yaw, cell_corners(plane, targets.centre_uv,
@@ -200,21 +203,33 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
     chosen = np.full(n_t, -1)
     skip = C.occlusion_skip_m(params.ransac_distance_m)
     world_samples = plane.to_world(samples.uv_m)
-    for r in range(int(tries.max()) if n_t else 0):
-        todo = np.flatnonzero((chosen < 0) & (tries > r))
+    rank, width = 0, 1  # P5 on the next `width` candidates of each open target
+    while True:
+        todo = np.flatnonzero((chosen < 0) & (tries > rank))
         if len(todo) == 0:
             break
-        cand = order[start[todo] + r]
-        lists = [targets.members[targets.ptr[t]:targets.ptr[t + 1]] for t in todo]
-        lists = [m[samples.interior[m]] for m in lists]
-        pair_owner = np.repeat(np.arange(len(todo)), [len(m) for m in lists])
-        pts = np.concatenate(lists)
+        take = np.minimum(width, tries[todo] - rank)
+        target = np.repeat(todo, take)
+        step = np.arange(len(target)) - np.repeat(np.cumsum(take) - take, take)
+        cand = order[start[target] + rank + step]
+        count = targets.ptr[target + 1] - targets.ptr[target]
+        pts = targets.members[_ranges(targets.ptr[target], count)]
+        pair_owner = np.repeat(np.arange(len(cand)), count)
         p5 = C.p5_occlusion_margin(grid, pos[cand], world_samples[pts], pair_owner,
-                                   len(todo), skip)
+                                   len(cand), skip)
         margins["P5"][cand] = p5
-        ok = p5 >= 0
-        chosen[todo[ok]] = cand[ok]
+        ok = np.flatnonzero(p5 >= 0)  # candidates in cost order within each target
+        first_target, first = np.unique(target[ok], return_index=True)
+        chosen[first_target] = cand[ok[first]]
+        rank += width
+        width *= 2
     return chosen, pos, owner, dist, yaw, cost, margins
+
+
+def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """The concatenated index ranges first[i] .. first[i] + count[i] - 1."""
+    start = np.repeat(first - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
+    return start + np.arange(int(count.sum()))
 
 
 def _failure(t: int, owner: np.ndarray, margins: dict[str, np.ndarray],
@@ -222,11 +237,18 @@ def _failure(t: int, owner: np.ndarray, margins: dict[str, np.ndarray],
     mine = owner == t
     if not mine.any():
         return "P7", -math.inf, "the cell needs a distance beyond max_distance_m"
+    tested = mine & ~np.isnan(margins["P5"])
+    if tested.any():  # some met P1-P4 and P7: occlusion is what failed them all
+        vals = margins["P5"][tested]
+        best = float(vals.max())
+        return "P5", best, (f"{C.NAMES['P5']} failed for all {int(tested.sum())} candidates "
+                            f"that met P1-P4 and P7 (of {int(mine.sum())}), best margin "
+                            f"{best:.4g} {C.UNITS['P5']}")
     counts = {}
     for k in ALL:
         vals = margins[k][mine]
-        tested = ~np.isnan(vals)
-        counts[k] = int((vals[tested] < -lattice.feasible_tolerance).sum())
+        known = ~np.isnan(vals)
+        counts[k] = int((vals[known] < -lattice.feasible_tolerance).sum())
     worst = max(counts, key=lambda k: counts[k])
     vals = margins[worst][mine]
     best = float(np.nanmax(vals)) if np.isfinite(np.nanmax(vals)) else -math.inf

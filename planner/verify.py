@@ -24,10 +24,10 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from mission.clearance import clearance_index, segment_clearance_m
+from mission.clearance import bounds_m, clearance_index, segment_clearance_m
 from mission.config import MissionConfig
 from planner import constraints as C
-from planner.cells import members_of, on_edge, sample_plane
+from planner.cells import members_of, sample_plane
 from planner.grid import Grid, build_grid, default_flight_volume, rays_blocked
 from planner.plane import Plane, fit_plane
 
@@ -55,10 +55,7 @@ class Verification:
     overlap_ok: np.ndarray
     components: int
     coverage: float
-    """Share of plane points seen; points in edge pixels of the region (where it meets
-    a reveal or a frame) are not ray-tested, as in P5."""
-    coverage_strict: float
-    """The same with every point ray-tested (edges included)."""
+    """Share of plane points seen, every point ray-tested (the region's edge included)."""
     covered_points: int
     total_points: int
     footprints_uv_m: np.ndarray
@@ -128,7 +125,8 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
                 settings: VerifySettings = VerifySettings()) -> Verification:
     """Check the path (waypoints (w, 3), capture (w,) bool, yaw (w,)) against the cloud.
 
-    ``views`` = (centre_uv (k, 2), half (k, 2)) per capture, in capture order, if known.
+    ``views`` = (centre_uv (k, 2), half (k, 2)) per capture, in capture order, if known;
+    without them each image's view is the set of plane samples it sees most centrally.
     """
     p, cam = config.planner, config.camera
     rng = np.random.default_rng(settings.seed)
@@ -138,8 +136,13 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
     else:
         fmin, fmax = default_flight_volume(points_m, p.clearance_m)
     inliers = points_m[plane.inlier_index]
+    inlier_lo, inlier_hi = bounds_m(inliers)
+    cameras = waypoints_m[capture] if capture.any() else waypoints_m
+    samples = sample_plane(plane, p.voxel_size_m)
+    surround = C.occlusion_surround(plane, samples, p.voxel_size_m, p.ransac_distance_m)
     grid = build_grid(points_m, plane.inlier_index, p.voxel_size_m, p.clearance_m, fmin, fmax,
-                      inliers.min(axis=0), inliers.max(axis=0))
+                      inlier_lo, inlier_hi, np.minimum(cameras.min(axis=0), inlier_lo),
+                      np.maximum(cameras.max(axis=0), inlier_hi), surround)
     reach = p.clearance_m + grid.voxel_m
     index = clearance_index(points_m, waypoints_m.min(axis=0), waypoints_m.max(axis=0), reach)
     failures: list[str] = []
@@ -154,22 +157,32 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
         failures.append(f"segment {i}: P1 clearance {seg[i]:.3f} m < {p.clearance_m:g} m")
     for i in np.flatnonzero(~inside):
         failures.append(f"row {i}: outside the flight volume")
-    samples = sample_plane(plane, p.voxel_size_m)
     margins: dict[str, np.ndarray] = {}
     margins["P1"] = C.p1_clearance_margin(index, grid, pos, p.clearance_m)
     if views is not None:
         centre_uv, half = views
         ptr, members = members_of(samples, centre_uv, half)
     else:
-        in_img = C.in_frame(C.project(np.repeat(pos, len(samples.uv_m), 0),
-                                      np.repeat(yaw, len(samples.uv_m)),
-                                      np.tile(plane.to_world(samples.uv_m), (k, 1)),
-                                      plane.normal), cam).reshape(k, -1)
-        lists = [np.flatnonzero(row) for row in in_img]
+        # without the views, each image answers for the samples it sees most centrally
+        # (the planner's cells, reconstructed from the images alone): parts of a frame
+        # that another image sees better may be hidden (coverage judges those)
+        pair = C.project(np.repeat(pos, len(samples.uv_m), 0), np.repeat(yaw, len(samples.uv_m)),
+                         np.tile(plane.to_world(samples.uv_m), (k, 1)), plane.normal)
+        th, tv = math.tan(cam.hfov_rad / 2), math.tan(cam.vfov_rad / 2)
+        with np.errstate(invalid="ignore"):
+            radius = np.maximum(np.abs(pair.a) / th, np.abs(pair.b) / tv)
+        radius = np.where(C.in_frame(pair, cam), radius, np.inf).reshape(k, -1)
+        best = np.argmin(radius, axis=0) if k else np.zeros(0, dtype=np.int64)
+        seen = np.isfinite(radius.min(axis=0)) if k else np.zeros(0, dtype=bool)
+        lists = [np.flatnonzero(seen & (best == j)) for j in range(k)]
         ptr = np.concatenate([[0], np.cumsum([len(m) for m in lists])]).astype(np.int64)
         members = np.concatenate(lists) if lists else np.zeros(0, np.int64)
-        centre_uv = np.array([samples.uv_m[m].mean(axis=0) if len(m) else [np.nan, np.nan]
-                              for m in lists]).reshape(-1, 2)
+        # P2 about where the optical axis meets the plane (the image's own centre)
+        forward = np.column_stack([np.cos(yaw), np.sin(yaw), np.zeros(k)])
+        along = ((plane.origin_m - pos) @ plane.normal) / np.where(
+            np.abs(forward @ plane.normal) > 1e-12, forward @ plane.normal, np.nan)
+        along = np.where(along > 0, along, np.nan)  # looking away: no centre, P2 fails
+        centre_uv = plane.to_plane(pos + along[:, None] * forward)[:, :2]
         half = None
     owner = np.repeat(np.arange(k), np.diff(ptr))
     world = plane.to_world(samples.uv_m)
@@ -178,9 +191,8 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
     proj = C.project(pos[owner], yaw[owner], world[members], plane.normal)
     margins["P3"] = C.p3_resolution_margin(proj, owner, k, cam, p.max_gsd_m)
     margins["P4"] = C.p4_focus_margin(proj, owner, k, cam)
-    interior = samples.interior[members]
-    margins["P5"] = C.p5_occlusion_margin(grid, pos, world[members[interior]], owner[interior],
-                                          k, C.occlusion_skip_m(p.ransac_distance_m))
+    margins["P5"] = C.p5_occlusion_margin(grid, pos, world[members], owner, k,
+                                          C.occlusion_skip_m(p.ransac_distance_m))
     if half is not None:
         from planner.poses import cell_corners  # the same rectangle corners as the planner
         margins["P7"] = C.p7_cell_margin(pos, yaw, cell_corners(plane, centre_uv, half),
@@ -203,22 +215,17 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
     total = len(inliers)
     pick = rng.choice(total, size=min(total, settings.coverage_points), replace=False)
     test = inliers[pick]
-    edge = on_edge(samples, plane.to_plane(test)[:, :2])
-    covered = _covered(test, plane, pos, yaw, grid, config, edge)
-    strict = _covered(test, plane, pos, yaw, grid, config, np.zeros(len(test), dtype=bool))
+    covered = _covered(test, plane, pos, yaw, grid, config)
     coverage = float(covered.mean()) if len(test) else 0.0
-    coverage_strict = float(strict.mean()) if len(test) else 0.0
     if coverage < settings.required_coverage:
         failures.append(f"P7 coverage {coverage:.2%} < {settings.required_coverage:.1%}")
-    return Verification(margins, seg, overlap_ok, components, coverage, coverage_strict,
-                        int(covered.sum()),
+    return Verification(margins, seg, overlap_ok, components, coverage, int(covered.sum()),
                         len(test), foot, tuple(failures))
 
 
 def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
-             grid: Grid, config: MissionConfig, untested: np.ndarray) -> np.ndarray:
-    """(n,) bool: some image sees the point in frame, sharp, fine enough and unoccluded
-    (``untested`` points skip the occlusion test)."""
+             grid: Grid, config: MissionConfig) -> np.ndarray:
+    """(n,) bool: some image sees the point in frame, sharp, fine enough and unoccluded."""
     p, cam = config.planner, config.camera
     n, k = len(points), len(pos)
     covered = np.zeros(n, dtype=bool)
@@ -246,7 +253,6 @@ def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
     good = (C.in_frame(proj, cam) & (C.gsd_m(proj, cam) <= p.max_gsd_m)
             & (proj.depth_m >= near) & (proj.depth_m <= far))
     pi, pj = pi[good], pj[good]
-    covered[pi[untested[pi]]] = True
     skip = C.occlusion_skip_m(p.ransac_distance_m)
     settings = C.OcclusionSettings()
     # round by round: each point's next candidate image until one sees it

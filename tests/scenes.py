@@ -63,6 +63,50 @@ def wall_scene(seed: int = 0, width_m: float = 8.0, height_m: float = 6.0,
     return WallScene(np.concatenate(parts), width_m, height_m, depth_m, pillar_xy_m)
 
 
+@dataclass(frozen=True, slots=True)
+class RecessScene:
+    """points (n, 3); glass (n,) bool: the points of the glass; the window's extent."""
+
+    points: np.ndarray
+    glass: np.ndarray
+    width_m: float
+    height_m: float
+    depth_m: float
+    sill_z_m: float
+
+
+def recess_scene(seed: int = 0, width_m: float = 3.0, height_m: float = 3.0,
+                 depth_m: float = 0.3, noise_m: float = 0.015) -> RecessScene:
+    """A window recessed in a wall, as in the demo church: the wall face y = 0 with a hole
+    x in [0, width], z in [1, 1 + height]; the glass at y = -depth; four reveals joining
+    them; a floor and a back wall (y = 8). Every surface carries Gaussian noise
+    ``noise_m`` along its own normal (the glass at 2 cm spacing, the rest at 3 cm)."""
+    rng = np.random.default_rng(seed)
+    z0, z1 = 1.0, 1.0 + height_m
+
+    def noisy(points: np.ndarray, axis: int) -> np.ndarray:
+        points[:, axis] += rng.normal(0, noise_m, len(points))
+        return points
+
+    glass = noisy(_rect(rng, (0, -depth_m, z0), (width_m, 0, 0), (0, 0, height_m), 0.02), 1)
+    face = _rect(rng, (-3.0, 0, 0), (width_m + 6.0, 0, 0), (0, 0, z1 + 2.0), 0.03)
+    face = face[~((face[:, 0] > 0) & (face[:, 0] < width_m) & (face[:, 2] > z0)
+                  & (face[:, 2] < z1))]
+    parts = [
+        noisy(face, 1),
+        noisy(_rect(rng, (0, -depth_m, z0), (0, depth_m, 0), (0, 0, height_m), 0.03), 0),
+        noisy(_rect(rng, (width_m, -depth_m, z0), (0, depth_m, 0), (0, 0, height_m), 0.03), 0),
+        noisy(_rect(rng, (0, -depth_m, z0), (width_m, 0, 0), (0, depth_m, 0), 0.03), 2),
+        noisy(_rect(rng, (0, -depth_m, z1), (width_m, 0, 0), (0, depth_m, 0), 0.03), 2),
+        _rect(rng, (-3.0, 0, 0), (width_m + 6.0, 0, 0), (0, 8.0, 0), 0.15),       # floor
+        _rect(rng, (-3.0, 8.0, 0), (width_m + 6.0, 0, 0), (0, 0, z1 + 2.0), 0.15),  # back
+    ]
+    points = np.concatenate([glass, *parts])
+    is_glass = np.zeros(len(points), dtype=bool)
+    is_glass[:len(glass)] = True
+    return RecessScene(points, is_glass, width_m, height_m, depth_m, z0)
+
+
 def write_ply(path: Path, points: np.ndarray) -> Path:
     import open3d as o3d
 

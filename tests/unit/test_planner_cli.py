@@ -97,8 +97,13 @@ def _rotation_to(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def test_office_wall(tmp_path):
-    """The office's back wall behind desk clutter: some cells are hidden from every pose
-    the flight volume allows; they must be reported, never dropped silently."""
+    """The office's back wall, a single Kinect frame at ~5 m: its depth is quantised in
+    steps of ~9 cm, so the flat wall (tilted ~7 degrees to the sensor) is a staircase of
+    terraces. An inlier distance below half a step (3 cm) fits one terrace, and the
+    other terraces, 8-27 cm in front of it, block the views as "clutter" (96-98 %
+    coverage, cells rejected for P5): an artefact of the fit, not an occlusion. 6 cm
+    holds the staircase: the plane is the wall itself. Cells left without a pose must
+    still be reported, never dropped silently."""
     _needs_data()
     # Kinect frame (x right, y down, z forward): up is -y; the back wall is y ~ 5.05
     config = write_config(tmp_path, SHARED_DATA / "pcl_office1.pcd", (-1.2, 4.97, -0.2),
@@ -106,20 +111,20 @@ def test_office_wall(tmp_path):
                           planner={"start_m": [0.0, 2.6, 0.3], "clearance_m": 0.3,
                                    "desired_distance_m": 1.6, "min_distance_m": 1.2,
                                    "max_distance_m": 2.2, "voxel_size_m": 0.1,
-                                   "ransac_distance_m": 0.03},
+                                   "ransac_distance_m": 0.06},
                           camera={"focus_distance_m": 1.8})
     out = tmp_path / "plan"
     rc = main(["--config", str(config), "--out", str(out)])
     doc = json.loads((out / "plan.json").read_text())
     assert abs(doc["plane"]["normal"][1]) > 0.99  # the wall stands vertical, faces -y
     assert doc["plane"]["normal"][1] < 0  # toward the start
+    assert abs(doc["plane"]["normal"][0]) > 0.05  # the wall, not a terrace facing the sensor
     ver = doc["verification"]
-    assert ver["coverage"] >= 0.98
+    assert rc == 0 and ver["passed"] and ver["coverage"] >= 0.995
     assert all(v >= 0 for v in ver["min_margins"].values())  # every placed pose is valid
     assert ver["min_segment_clearance_m"] >= 0.3
-    if ver["coverage"] < 0.995:  # the shortfall is explained cell by cell
-        assert rc == 1 and doc["rejected"]
-        assert {r["constraint"] for r in doc["rejected"]} <= {"P1", "P5", "P7"}
+    assert {r["constraint"] for r in doc["rejected"]} <= {"P1", "P5", "P7"}
+    assert all(r["detail"].startswith(f"cell {r['cell']}: ") for r in doc["rejected"])
 
 
 def test_fragment_rotated_upright(tmp_path):
