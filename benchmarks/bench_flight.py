@@ -107,14 +107,21 @@ def run_once(speedup: float, path: Path, workdir: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="skip the 1x run")
+    parser.add_argument("--path", type=Path, default=None,
+                        help="fly this path.csv at every speed-up (e.g. the demo plan, "
+                             "out/plan/path.csv) instead of the small test missions")
     args = parser.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         short = work / "short_path.csv"
         short.write_text(SHORT_PATH_TEXT)
-        plan = [] if args.quick else [(1.0, short)]
-        plan += [(10.0, SMALL_PATH), (50.0, SMALL_PATH)]
+        if args.path is not None:
+            plan = [(speedup, args.path) for speedup in ((10.0, 50.0) if args.quick
+                                                         else (1.0, 10.0, 50.0))]
+        else:
+            plan = [] if args.quick else [(1.0, short)]
+            plan += [(10.0, SMALL_PATH), (50.0, SMALL_PATH)]
         for speedup, path in plan:
             rows.append(run_once(speedup, path, work))
     header = (f"{'speed-up':>8} {'mission':>16} {'T sim (s)':>9} {'wall (s)':>8} "
