@@ -276,6 +276,8 @@ class Simulator:
                 self.transport.wait(self.clock.wall_delay_s(wake))
         finally:
             now = self.clock.now_s()
+            if self.log.enabled:
+                self._state_record(now)  # the last state is the final one, not 0.1 s old
             self.log.write("stop", now, armed=self.ap.armed, mode=self.ap.mode,
                            captures=sum(1 for c in self.camera.captures if c.result == 1),
                            commands_executed=self.commands.executed,
