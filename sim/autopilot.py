@@ -8,6 +8,7 @@ already met the rules it will meet in the field. The motion itself is sim.kinema
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -86,7 +87,7 @@ class AutopilotTiming:
         return max(configured_s, self.min_link_loss_s)
 
 
-class Autopilot:
+class Autopilot(ABC):
     """Shared behaviour; subclasses hold the flavour's modes, result codes and wording."""
 
     flavour = "generic"
@@ -151,9 +152,10 @@ class Autopilot:
             return mavlink.MAV_STATE_CRITICAL
         return mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
 
+    @abstractmethod
     def custom_mode(self) -> int:
         """HEARTBEAT.custom_mode for the current mode."""
-        raise NotImplementedError
+        ...
 
     def note_gcs_traffic(self, now_s: float) -> None:
         """A message from a ground station arrived (ArduPilot's GCS failsafe watches this)."""
@@ -307,36 +309,44 @@ class Autopilot:
         self._land()
 
     # ----- hooks for the flavours ----------------------------------------------------------
-    def _flavour_update(self, now_s: float) -> None:
-        pass
+    def _flavour_update(self, now_s: float) -> None:  # noqa: B027 (optional hook)
+        """Per-step rules of one flavour only (ArduPilot's GCS failsafe); none by default."""
 
+    @abstractmethod
     def _takeoff_done(self) -> None:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _land_mode_name(self) -> str:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _disarm_after_landing_s(self) -> float:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _preflight_disarm_s(self) -> float:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _preflight_disarm_text(self) -> str:
-        raise NotImplementedError
+        ...
 
     # ----- commands (each returns a MAV_RESULT) -------------------------------------------
+    @abstractmethod
     def arm_disarm(self, params: Sequence[float]) -> int:
         """MAV_CMD_COMPONENT_ARM_DISARM."""
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def do_set_mode(self, params: Sequence[float]) -> int:
         """MAV_CMD_DO_SET_MODE."""
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def nav_takeoff(self, params: Sequence[float]) -> int:
         """MAV_CMD_NAV_TAKEOFF."""
-        raise NotImplementedError
+        ...
 
     def nav_land(self, params: Sequence[float]) -> int:
         """MAV_CMD_NAV_LAND: land where it is."""
@@ -357,13 +367,15 @@ class Autopilot:
         self.say(SEV_INFO, "Returning to launch")
         return R_ACCEPTED
 
+    @abstractmethod
     def _refused_result(self) -> int:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def position_target(self, frame: int, type_mask: int, x: float, y: float, z: float,
                         yaw: float) -> bool:
         """SET_POSITION_TARGET_LOCAL_NED; True if honoured."""
-        raise NotImplementedError
+        ...
 
     def _valid_target(self, frame: int, type_mask: int, x: float, y: float, z: float,
                       yaw: float) -> Target | None:
