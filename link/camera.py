@@ -68,6 +68,8 @@ _SEQUENCE_SPAN = 2 ** 22
 """Sequence bases are drawn below this; p4 is a float32, exact up to 2**24."""
 _STALE_MARGIN_S = 0.01
 """Vehicle s: a failure report shot this long before our trigger is an older attempt's."""
+_FAILURE_GRACE_S = 0.5
+"""Vehicle s to wait for a success after a failure report (see _wait_confirmation)."""
 _STATUS_WAIT_S = 1.0
 """How long (vehicle s) to wait for CAMERA_CAPTURE_STATUS when the camera is found."""
 _STATUS_TRIES = 3
@@ -183,15 +185,28 @@ class CameraClient:
 
     def _wait_confirmation(self, after: int, expected: int | None, timeout_s: float,
                            sent_s: float | None = None) -> wire.ImageCaptured | None:
-        """The first confirmation for this capture arriving after position ``after``."""
+        """The confirmation for this capture arriving after position ``after``.
+
+        A success wins over a failure report: a resent trigger (its ack was lost) can
+        make the camera shoot again after a failed shot, and acting on the failure
+        first would take one more image under a new number. So a failure is returned
+        only once ``_FAILURE_GRACE_S`` has passed without a success.
+        """
         deadline = self._clock.deadline(timeout_s)
+        failure_deadline = None
         while True:
             with self._cond:
-                for event in self._confirmed[after:]:
-                    if self._answers(event, expected, sent_s):
-                        return event
+                answers = [e for e in self._confirmed[after:]
+                           if self._answers(e, expected, sent_s)]
+                success = next((e for e in answers if e.ok), None)
+                if success is not None:
+                    return success
+                if answers and failure_deadline is None:
+                    failure_deadline = self._clock.deadline(_FAILURE_GRACE_S)
+                if failure_deadline is not None and failure_deadline.expired():
+                    return answers[0]
                 if deadline.expired():
-                    return None
+                    return answers[0] if answers else None
                 self._cond.wait(timeout=min(0.02, max(0.001, self._clock.wall_for(
                     deadline.remaining_s()))))
             if self._poll is not None:
