@@ -34,6 +34,7 @@ import hashlib
 import math
 import os
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -447,7 +448,10 @@ class Flight:
     def _connect(self) -> None:
         v = self.vehicle
         self.reporter.update(phase="connecting")
-        deadline = self.clock.deadline(v.connect_timeout_s)  # wall clock: see docstring
+        # Wall clock, not the vehicle's: the vehicle clock is unknown until it speaks, and
+        # a first message that is not a heartbeat (the vehicle booted long ago) would
+        # move a vehicle-clock deadline into the past at once.
+        give_up_wall_s = time.monotonic() + v.connect_timeout_s
         beat: wire.Heartbeat | None = None
         wanted = self.options.system_id
         while beat is None:
@@ -461,12 +465,12 @@ class Flight:
             if vehicles:
                 beat = next(iter(vehicles.values()))
             if beat is None:
-                if deadline.expired():
+                if time.monotonic() >= give_up_wall_s:
                     raise _Abort(Outcome.LINK_LOST,
                                  f"no vehicle heartbeat on {self.options.connection} within "
                                  f"{v.connect_timeout_s:g} s (is the vehicle on, and the "
                                  "connection string right?)")
-                self.clock.sleep(0.02)
+                time.sleep(0.02)
         flavour = autopilots.flavour_for(beat.autopilot)
         if flavour is None:
             raise _Abort(Outcome.REFUSED, f"system {beat.system_id} is neither PX4 nor "
