@@ -133,9 +133,16 @@ class CameraClient:
     # ------------------------------------------------------------ set-up
 
     def discover(self) -> int | None:
-        """Read the camera's image count (the next image's index); None if it won't say."""
+        """Read the camera's image count (the next image's index); None if it won't say.
+
+        Called at connect and again before every new capture: an earlier capture's image
+        whose confirmation was lost (and which was then given up as missing) must not be
+        taken for the next capture's when that one's confirmation is re-requested by index.
+        """
         if self._on_autopilot:
             return None
+        with self._cond:
+            self._image_count = None  # only a fresh answer counts
         for _ in range(_STATUS_TRIES):  # the answer itself may be lost
             try:
                 self._commander.send(wire.Command.REQUEST_MESSAGE,
@@ -148,8 +155,7 @@ class CameraClient:
                 while self._image_count is None and not deadline.expired():
                     self._cond.wait(timeout=0.02)
                 if self._image_count is not None:
-                    if self._next_index is None:
-                        self._next_index = self._image_count
+                    self._next_index = max(self._next_index or 0, self._image_count)
                     return self._image_count
         return None
 
@@ -255,6 +261,8 @@ class CameraClient:
         poll = self._poll
         pending = self._pending
         if pending is None or pending.key != key:
+            if self._can_request(self._next_index):
+                self.discover()
             self._sequence += 1
             pending = self._pending = _Pending(key, self._sequence)
         reasons: list[str] = []
