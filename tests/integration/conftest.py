@@ -36,6 +36,17 @@ def _python_module_cmd(module: str, args: Sequence[str]) -> list[str]:
     return [sys.executable, "-m", module, *args]
 
 
+def stop(proc: subprocess.Popen) -> None:
+    """End a process a test started (SIGTERM, then SIGKILL after 5 s)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+
+
 @contextmanager
 def start_process(cmd: Sequence[str], *, ready_text: str | None = None,
                   ready_timeout_s: float = 10.0, env: dict[str, str] | None = None
@@ -61,13 +72,7 @@ def start_process(cmd: Sequence[str], *, ready_text: str | None = None,
                 raise RuntimeError(f"{cmd!r} not ready within {ready_timeout_s} s")
         yield proc
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5)
+        stop(proc)
         if proc.stderr:
             err = proc.stderr.read()
             if err.strip():  # shown by pytest when the test fails

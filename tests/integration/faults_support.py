@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -20,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from tests.integration.conftest import free_udp_port, read_jsonl
+from tests.integration.conftest import free_udp_port, read_jsonl, stop
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL_PATH = Path(__file__).parent / "data" / "small_path.csv"
@@ -184,17 +183,6 @@ def pid_alive(pid: int) -> bool:
     except OSError:
         return False
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
-def stop(proc: subprocess.Popen) -> None:
-    """End a process this test started (SIGTERM, then SIGKILL)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
 
 
 def popen(cmd: Sequence[str], stdout: Path | None = None) -> subprocess.Popen:
