@@ -456,8 +456,9 @@ class Wire:
         if self._udp:
             self._peer = self._addr_of_system.get(system_id)
             if self._peer is not None and self._conn.udp_server:
-                self._conn.clients = {self._peer}
-                self._conn.clients_last_alive = {self._peer: time.time()}
+                with self._send_lock:  # pymavlink's write iterates clients
+                    self._conn.clients = {self._peer}
+                    self._conn.clients_last_alive = {self._peer: time.time()}
         self._conn.target_system = system_id
         self._conn.target_component = AUTOPILOT_COMPONENT_ID
 
@@ -499,8 +500,11 @@ class Wire:
             mav.expected_length = _mav.HEADER_LEN_V1 + 2
         self._last_addr = addr
         if conn.udp_server and self._peer is None:
-            conn.clients.add(addr)
-            conn.clients_last_alive[addr] = time.time()
+            # under the send lock: pymavlink's write iterates this set in the sending
+            # threads, and a set that grows meanwhile raises RuntimeError there
+            with self._send_lock:
+                conn.clients.add(addr)
+                conn.clients_last_alive[addr] = time.time()
         return data
 
     def _read_loop(self) -> None:
