@@ -333,10 +333,38 @@ class Autopilot(ABC):
         ...
 
     # ----- commands (each returns a MAV_RESULT) -------------------------------------------
-    @abstractmethod
+    arm_denied_prefix: str
+    armed_text: str
+    disarm_denied_text: str
+    disarmed_text: str
+    arm_refused_result: int
+
     def arm_disarm(self, params: Sequence[float]) -> int:
-        """MAV_CMD_COMPONENT_ARM_DISARM."""
-        ...
+        """MAV_CMD_COMPONENT_ARM_DISARM: the same rules for both flavours, their words."""
+        force = math.isfinite(params[1]) and int(params[1]) == FORCE_MAGIC
+        if params[0] >= 0.5:
+            if self.armed:
+                return R_ACCEPTED
+            if not force:
+                reason = self._arm_refusal()
+                if reason:
+                    self.say(SEV_CRITICAL, self.arm_denied_prefix + reason)
+                    return self.arm_refused_result
+            self._do_arm()
+            self.say(SEV_INFO, self.armed_text)
+            self._after_arm()
+            return R_ACCEPTED
+        if not self.armed:
+            return R_ACCEPTED
+        if self.in_air() and not force:
+            self.say(SEV_CRITICAL, self.disarm_denied_text)
+            return self.arm_refused_result
+        self._do_disarm("command")
+        self.say(SEV_INFO, self.disarmed_text)
+        return R_ACCEPTED
+
+    def _after_arm(self) -> None:  # noqa: B027 (optional hook)
+        """What the current mode does once armed (PX4 takes off or tracks); nothing here."""
 
     @abstractmethod
     def do_set_mode(self, params: Sequence[float]) -> int:
@@ -460,31 +488,18 @@ class Px4Autopilot(Autopilot):
             self.say(SEV_CRITICAL, "Failsafe: no offboard control for too long, landing")
             self._failsafe_land("failsafe hold timed out")
 
-    def arm_disarm(self, params: Sequence[float]) -> int:
-        force = int(params[1]) == FORCE_MAGIC if math.isfinite(params[1]) else False
-        if params[0] >= 0.5:
-            if self.armed:
-                return R_ACCEPTED
-            if not force:
-                reason = self._arm_refusal()
-                if reason:
-                    self.say(SEV_CRITICAL, f"Arming denied: {reason}")
-                    return R_TEMP
-            self._do_arm()
-            self.say(SEV_INFO, "Armed by external command")
-            if self.mode == "TAKEOFF":
-                self._takeoff(self._takeoff_height_m(math.nan))
-            elif self.mode == "OFFBOARD":
-                self._track_setpoint()
-            return R_ACCEPTED
-        if not self.armed:
-            return R_ACCEPTED
-        if self.in_air() and not force:
-            self.say(SEV_CRITICAL, "Disarming denied: not landed")
-            return R_TEMP
-        self._do_disarm("command")
-        self.say(SEV_INFO, "Disarmed by external command")
-        return R_ACCEPTED
+    # Arming wording and refusal codes, as each autopilot says them.
+    arm_denied_prefix = "Arming denied: "
+    armed_text = "Armed by external command"
+    disarm_denied_text = "Disarming denied: not landed"
+    disarmed_text = "Disarmed by external command"
+    arm_refused_result = R_TEMP
+
+    def _after_arm(self) -> None:
+        if self.mode == "TAKEOFF":
+            self._takeoff(self._takeoff_height_m(math.nan))
+        elif self.mode == "OFFBOARD":
+            self._track_setpoint()
 
     def _arm_refusal(self) -> str:
         if not self.estimate_ok():
@@ -634,27 +649,11 @@ class ArduPilotAutopilot(Autopilot):
             self._set_mode("RTL", reason="GCS failsafe")
             self._rtl()
 
-    def arm_disarm(self, params: Sequence[float]) -> int:
-        force = int(params[1]) == FORCE_MAGIC
-        if params[0] >= 0.5:
-            if self.armed:
-                return R_ACCEPTED
-            if not force:
-                reason = self._arm_refusal()
-                if reason:
-                    self.say(SEV_CRITICAL, reason)
-                    return R_FAILED
-            self._do_arm()
-            self.say(SEV_INFO, "Arming motors")
-            return R_ACCEPTED
-        if not self.armed:
-            return R_ACCEPTED
-        if self.in_air() and not force:
-            self.say(SEV_CRITICAL, "Disarm: vehicle is flying")
-            return R_FAILED
-        self._do_disarm("command")
-        self.say(SEV_INFO, "Disarming motors")
-        return R_ACCEPTED
+    arm_denied_prefix = ""
+    armed_text = "Arming motors"
+    disarm_denied_text = "Disarm: vehicle is flying"
+    disarmed_text = "Disarming motors"
+    arm_refused_result = R_FAILED
 
     def _arm_refusal(self) -> str:
         if not self.estimate_ok():
