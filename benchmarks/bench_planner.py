@@ -32,7 +32,7 @@ STAGES = ("plane", "cells", "grid", "poses", "tour", "paths")
 def _demo():
     config = load_mission_config(REPO / "configs" / "demo.yaml")
     if not config.cloud_path.exists():
-        from sim.scene import SceneSpec, ensure_scene
+        from scenes.church import SceneSpec, ensure_scene
         ensure_scene(config.cloud_path.parent, SceneSpec(seed=config.cloud.demo_scene_seed))
     return config, read_cloud(config.cloud_path, config.cloud)
 

@@ -7,7 +7,7 @@ cloud:
   path: ../out/scene/church.ply    # generated on first use (demo_scene_seed)
   up_axis: "+z"
   demo_scene_seed: 7
-box:                               # the two windows' glass (sim/scene.py)
+box:                               # the two windows' glass (scenes/church.py)
   min_m: [7.8, -0.45, 2.3]
   max_m: [16.2, -0.15, 11.7]
   yaw_deg: 0.0

@@ -42,7 +42,7 @@ def _cloud_path(args: argparse.Namespace, config) -> Path:
         return args.cloud
     path = config.cloud_path
     if config.cloud.demo_scene_seed is not None and not path.exists():
-        from sim.scene import SceneSpec, ensure_scene  # the demo scene only
+        from scenes.church import SceneSpec, ensure_scene  # the demo scene only
 
         ensure_scene(path.parent, SceneSpec(seed=config.cloud.demo_scene_seed))
     return path

@@ -1,11 +1,11 @@
 """Guards of the codebase: import direction, the wire wall, and docstrings (STYLE 1, 2, 11).
 
-The imports of every module under planner/, mission/, link/ and sim/ are read with
-``ast`` (imports inside functions included) and checked against the arrows:
-planner -> mission <- link; sim imports none of them; mission imports none of them
-except ``mission/cli.py`` -> ``planner.verify`` (lazily, for ``--box``);
-``planner/cli.py`` may also use ``sim.scene`` (the demo scene). pymavlink lives in
-link/ (only ``link/wire.py``) and sim/.
+The imports of every module under planner/, mission/, link/, sim/ and scenes/ are read
+with ``ast`` (imports inside functions included) and checked against the arrows:
+planner -> mission <- link; sim and scenes import none of them; mission imports none of
+them except ``mission/cli.py`` -> ``planner.verify`` (lazily, for ``--box``);
+``planner/cli.py`` may also use ``scenes`` (to generate a demo scene on first use).
+pymavlink lives in link/ (only ``link/wire.py``) and sim/.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("planner", "mission", "link", "sim")
+PACKAGES = ("planner", "mission", "link", "sim", "scenes")
 
 # What each package may import from the others (its own package is always allowed).
 ALLOWED: dict[str, set[str]] = {
@@ -25,10 +25,11 @@ ALLOWED: dict[str, set[str]] = {
     "mission": set(),
     "link": {"mission"},
     "sim": set(),
+    "scenes": set(),
 }
 # Single modules allowed one more arrow: file -> the exact modules it may import.
 EXCEPTIONS: dict[str, set[str]] = {
-    "planner/cli.py": {"sim.scene"},
+    "planner/cli.py": {"scenes"},
     "mission/cli.py": {"planner.verify"},
 }
 WIRE_PACKAGES = {"link", "sim"}
@@ -120,8 +121,10 @@ def test_mission_cli_is_the_only_mission_module_that_may_see_the_planner() -> No
     assert _wrong_arrow(Import("mission/checks.py", 1, "planner.verify"))
     assert _wrong_arrow(Import("link/offboard.py", 1, "planner"))
     assert _wrong_arrow(Import("sim/vehicle.py", 1, "mission.config"))
-    assert not _wrong_arrow(Import("planner/cli.py", 1, "sim.scene"))
-    assert _wrong_arrow(Import("planner/poses.py", 1, "sim.scene"))
+    assert not _wrong_arrow(Import("planner/cli.py", 1, "scenes.church"))
+    assert _wrong_arrow(Import("planner/poses.py", 1, "scenes.church"))
+    assert _wrong_arrow(Import("scenes/church.py", 1, "sim.vehicle"))
+    assert _wrong_arrow(Import("sim/vehicle.py", 1, "scenes.church"))
 
 
 def test_relative_imports_are_resolved(tmp_path: Path) -> None:

@@ -1,11 +1,11 @@
-"""The demo mission file must describe the scene that sim/scene.py generates."""
+"""The demo mission file must describe the scene that scenes/church.py generates."""
 
 from pathlib import Path
 
 import pytest
 
 from mission.config import load_mission_config
-from sim.scene import SceneSpec
+from scenes.church import SceneSpec
 
 REPO = Path(__file__).resolve().parents[2]
 

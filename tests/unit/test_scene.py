@@ -1,4 +1,4 @@
-"""sim/scene.py: the demo church is where its documentation says it is."""
+"""scenes/church.py: the demo church is where its documentation says it is."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from sim.scene import (
+from scenes.church import (
     Label,
     SceneFiles,
     SceneSpec,
@@ -193,7 +193,7 @@ def test_ensure_scene_generates_once(tmp_path):
 def _cli(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.run(
-        [sys.executable, "-m", "sim.scene", *args],
+        [sys.executable, "-m", "scenes.church", *args],
         cwd=REPO,
         env=env,
         capture_output=True,
@@ -221,7 +221,7 @@ def test_cli_bad_arguments_give_one_line_and_exit_2(tmp_path, args):
     extra = ("--out", str(tmp_path / "scene")) if args else ()
     result = _cli(*extra, *args)
     assert result.returncode == 2
-    assert result.stderr.startswith("sim.scene: error: ")
+    assert result.stderr.startswith("scenes.church: error: ")
     assert len(result.stderr.splitlines()) == 1 and "Traceback" not in result.stderr
     assert not (tmp_path / "scene").exists()
 
@@ -229,4 +229,4 @@ def test_cli_bad_arguments_give_one_line_and_exit_2(tmp_path, args):
 def test_cli_help_ends_with_an_example():
     result = _cli("--help")
     assert result.returncode == 0
-    assert result.stdout.strip().splitlines()[-1].startswith("example: python -m sim.scene")
+    assert result.stdout.strip().splitlines()[-1].startswith("example: python -m scenes.church")

@@ -5,7 +5,7 @@ blocks the view) without shipping a real scan. Cloud frame: meters, x and y hori
 z up. The nave is the box 0..24 x 0..12 x 0..14; the window wall is y = 0 with its free
 side towards +y, and the glass sits 0.30 m behind it in the plane y = -0.30.
 
-Run ``python -m sim.scene --out DIR`` (or ``sim-scene``) to write the files.
+Run ``python -m scenes.church --out DIR`` (or ``make-scene``) to write the files.
 """
 
 from __future__ import annotations
@@ -642,12 +642,12 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     defaults = SceneSpec()
     p = _Parser(
-        prog="sim.scene",
+        prog="scenes.church",
         description="Generate the seeded church-interior demo scene: a LiDAR-like point "
         "cloud of a nave with two stained-glass windows, pillars, a chandelier "
         "and pews. Writes church.ply, labels.npy, window_texture.png and "
         "scene.json into --out.",
-        epilog="example: python -m sim.scene --out out/scene --seed 7",
+        epilog="example: python -m scenes.church --out out/scene --seed 7",
     )
     p.add_argument(
         "--out",
@@ -684,7 +684,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``python -m sim.scene`` / ``sim-scene``."""
+    """Entry point of ``python -m scenes.church`` / ``make-scene``."""
     parser = _parser()
     args = parser.parse_args(argv)
     try:
