@@ -43,14 +43,17 @@ from typing import Protocol
 from link import autopilots, wire
 from link.autopilots import Flavour
 from link.camera import CameraClient, Confirmation
+from link.capture_policy import CapturePolicy, Chooser, Sample, Verdict, capture_tolerance_m
 from link.commands import CommandDenied, Commander, LinkTimeout, params
+from link.estimate import PREFERRED_SOURCE
 from link.flight_log import FlightLog
-from link.offboard import SetpointStream
+from link.offboard import Setpoint, SetpointStream
 from link.telemetry import STREAM_RATES_HZ, Telemetry, VehicleState
+from link.tracking import SegmentTrack, cross_track_m
 from mission.config import VehicleConfig
 from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
 from mission.path import MissionPath, PathRow
-from mission.trajectory import plan_timing, segment_motion
+from mission.trajectory import SegmentMotion, plan_timing, segment_motion
 
 PRESTREAM_S = 1.0
 """Setpoints stream this long (>= 20 samples at 20 Hz) before OFFBOARD is requested."""
@@ -58,8 +61,6 @@ MODE_CONFIRM_S = 3.0
 """The heartbeat must show a commanded mode within this (MAVSDK's offboard rule)."""
 CAMERA_DISCOVERY_S = 2.0
 """Listen this long after connecting for a camera component's heartbeat."""
-SETTLE_TIMEOUT_S = 20.0
-"""A capture row whose pose is not held within this is recorded as missing."""
 HOLD_SETTLE_S = 5.0
 """After Ctrl-C or a failure, hover at most this long before landing."""
 LINK_LOSS_WALL_FLOOR_S = 0.3
@@ -84,6 +85,10 @@ ARM_RETRY_S = 1.0
 """Pause between arming attempts while the vehicle refuses (position not ready...)."""
 HEARTBEAT_PERIOD_S = 1.0
 """Our GCS heartbeat period."""
+TRACK_RECOVER_S = 10.0
+"""Off the track beyond max_cross_track_m: the vehicle must be back near it within this."""
+CAPTURE_WAIT_MARGIN_S = 2.0
+"""The capture window's wait ends this long after the window (no position at all)."""
 
 
 class Outcome(enum.Enum):
@@ -109,6 +114,9 @@ class CaptureRecord:
     time_s: float
     image_index: int
     attempts: int
+    speed_m_s: float | None = None  # at the trigger
+    accuracy_m: float | None = None  # the estimator's own, at the trigger
+    tolerance_m: float | None = None  # the error this capture was allowed
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,6 +248,8 @@ class Flight:
         self._stop_heartbeat = threading.Event()
         self._vehicle_left = "on the ground"
         self._texts: list[str] = []
+        self._segments: list[SegmentTrack] = []
+        self._track_holds = 0
 
     # ================================================================== entry point
 
@@ -250,7 +260,8 @@ class Flight:
         link = wire.Wire(self.options.connection, log.tlog_path,
                          signing_key=self.options.signing_key)
         self.link = link
-        self.telemetry = Telemetry(link)
+        self.telemetry = Telemetry(link,
+                                   estimate_hysteresis_s=self.vehicle.estimate_hysteresis_s)
         self.clock = self.telemetry.clock
         self.commander = Commander(link, self.clock, self.vehicle.command_timeout_s,
                                    self.vehicle.command_retries)
@@ -304,8 +315,7 @@ class Flight:
             result = FlightResult(
                 outcome=outcome, message=message, captures=tuple(self._captures),
                 missing=tuple(self._missing), planned_captures=len(self._capture_rows),
-                skipped_captures=skipped, track=tuple(
-                    self.alignment.to_cloud(p) for _, p in self.telemetry.track()),
+                skipped_captures=skipped, track=self._flown_track(),
                 vehicle_left=self._vehicle_left,
                 autopilot=self._flavour.name if self._flavour else "unknown",
                 flight_time_s=flight_time)
@@ -319,6 +329,14 @@ class Flight:
             link.close()
             log.close()
         return result
+
+    def _flown_track(self) -> tuple[CloudPose, ...]:
+        """The track from take-off on: before it, the estimate of a vehicle on the ground
+        wanders while GPS converges (PX4 SIH drew a 50 m scribble)."""
+        start = self._flight_start_s
+        if start is None:
+            return ()
+        return tuple(self.alignment.to_cloud(p) for t, p in self.telemetry.track() if t >= start)
 
     def _log_unsettled_capture(self) -> None:
         """A capture cut short (abort, Ctrl-C, low battery) after its trigger went out."""
@@ -388,8 +406,10 @@ class Flight:
             elif change.kind == "landed":
                 self.log.event("landed_state", state=change.value, time_s=change.time_s)
             elif change.kind == "estimate":
-                self.log.event("position_estimate", valid=change.value, time_s=change.time_s)
-                if not change.value:
+                est = change.value
+                self.log.event("position_estimate", valid=est.valid, source=est.source,
+                               flips=est.flips, time_s=change.time_s)
+                if not est.valid:
                     self._note("vehicle: position estimate invalid", 2)
             elif change.kind == "text":
                 self._texts.append(str(change.value))
@@ -476,6 +496,7 @@ class Flight:
             raise _Abort(Outcome.REFUSED, f"system {beat.system_id} is neither PX4 nor "
                                           "ArduPilot; fly-mission flies only those")
         self._flavour = flavour
+        self.telemetry.estimate.prefer(PREFERRED_SOURCE.get(flavour.name))
         self.link.bind(beat.system_id, frozenset({beat.component_id})
                        | wire.CAMERA_COMPONENT_IDS)
         self.telemetry._autopilot_component = beat.component_id
@@ -655,13 +676,82 @@ class Flight:
 
     # ================================================================== the rows
 
-    def _move(self, a: PathRow, b: PathRow) -> None:
-        """Move the setpoint from ``a`` to ``b`` within the limits; return on arrival."""
-        motion = segment_motion(a, b, self.vehicle)
+    def _move(self, a: PathRow, b: PathRow, row: int | None = None) -> None:
+        """Move the setpoint from ``a`` to ``b`` within the limits; return on arrival.
+
+        The setpoints carry the motion's velocity (and acceleration) as configured by
+        ``setpoint_feed_forward``. The vehicle's distance from the segment is tracked
+        (``row``: the row the segment ends at, for the log); past ``max_cross_track_m``
+        the setpoint stops where it is until the vehicle is back near the line, then
+        the rest of the segment is flown.
+        """
+        v = self.vehicle
         align = self.alignment
-        start = self.stream.follow(lambda t: align.to_ned(motion.at(t)[0]))
-        end_s = start + motion.duration_s
-        self._wait(lambda _s: self.clock.now_s() >= end_s, motion.duration_s + 1.0)
+        a_ned, b_ned = align.to_ned(_row_pose(a)), align.to_ned(_row_pose(b))
+        track = SegmentTrack(-1 if row is None else row,
+                             (a_ned.north_m, a_ned.east_m, a_ned.down_m),
+                             (b_ned.north_m, b_ned.east_m, b_ned.down_m))
+        start_row = a
+        while True:
+            motion = segment_motion(start_row, b, v)
+            start = self.stream.follow(self._setpoints(motion))
+            end_s = start + motion.duration_s
+            seen = [None]
+
+            def off_track(s: VehicleState, seen: list = seen, end_s: float = end_s) -> bool:
+                if s.pose is not None and s.position_time_s != seen[0]:
+                    seen[0] = s.position_time_s
+                    p = s.pose
+                    if track.add((p.north_m, p.east_m, p.down_m)) > v.max_cross_track_m:
+                        return True
+                return self.clock.now_s() >= end_s
+
+            self._wait(off_track, motion.duration_s + 1.0)
+            if self.clock.now_s() >= end_s:
+                break
+            start_row = self._hold_for_track(track)
+        self._segments.append(track)
+        self.log.event("segment", row=track.row, samples=track.samples,
+                       max_cross_track_m=round(track.max_m, 4),
+                       mean_cross_track_m=round(track.mean_m, 4), time_s=self.clock.now_s())
+
+    def _setpoints(self, motion: SegmentMotion) -> Callable[[float], Setpoint]:
+        """The stream's motion: pose, plus velocity / acceleration feed-forward."""
+        align = self.alignment
+        mode = self.vehicle.setpoint_feed_forward
+        if mode == "none":
+            return lambda t: Setpoint(align.to_ned(motion.at(t)[0]))
+
+        def at(t: float) -> Setpoint:
+            pose, velocity = motion.at(t)
+            accel = (align.vector_to_ned(motion.acceleration(t))
+                     if mode == "acceleration" else None)
+            return Setpoint(align.to_ned(pose), align.vector_to_ned(velocity), accel)
+        return at
+
+    def _hold_for_track(self, track: SegmentTrack) -> PathRow:
+        """Off the track by more than max_cross_track_m: stop the setpoint, wait for the
+        vehicle to come back within half of it, report; returns where to go on from."""
+        v = self.vehicle
+        here = self.stream.current()
+        self.stream.hold(here)
+        off = track.max_m
+        self.log.event("track_hold", row=track.row, cross_track_m=round(off, 4),
+                       limit_m=v.max_cross_track_m, time_s=self.clock.now_s())
+        self._note(f"{off:.2f} m off the planned segment to row {track.row} (limit "
+                   f"{v.max_cross_track_m:g} m): holding until back on the line", 4)
+
+        def back(s: VehicleState) -> bool:
+            return s.pose is not None and cross_track_m(
+                (s.pose.north_m, s.pose.east_m, s.pose.down_m), track.a, track.b
+            ) <= v.max_cross_track_m / 2
+        if self._wait(back, TRACK_RECOVER_S) is None:
+            raise _Abort(Outcome.REFUSED, f"the vehicle stayed more than "
+                                          f"{v.max_cross_track_m:g} m off the planned "
+                                          f"segment to row {track.row} for "
+                                          f"{TRACK_RECOVER_S:g} s")
+        self._track_holds += 1
+        return _via(self.alignment.to_cloud(here))
 
     def _fly_rows(self) -> None:
         rows = self.path.rows
@@ -675,7 +765,7 @@ class Flight:
             try:
                 if i > 0 or resume_from is not None:
                     self.reporter.update(waypoint=i + 1)
-                    self._move(resume_from or rows[i - 1], rows[i])
+                    self._move(resume_from or rows[i - 1], rows[i], row=i)
                     resume_from = None
                 self._reached_row = i
                 self.log.event("waypoint", row=i, time_s=self.clock.now_s())
@@ -738,14 +828,42 @@ class Flight:
         self.reporter.update(phase="mission")
         return _via(self.alignment.to_cloud(state.pose))
 
-    def _settled(self, target: NedSetpoint, s: VehicleState, since_s: float) -> bool:
+    def _policy(self, row: PathRow) -> CapturePolicy:
         v = self.vehicle
-        if s.pose is None or s.position_time_s is None or s.position_time_s < since_s:
-            return False
-        speed = s.speed_m_s
-        return (_distance_m(s.pose, target) < v.settle_position_m
-                and speed is not None and speed < v.settle_speed_m_s
-                and abs(wrap_pi(s.pose.yaw_rad - target.yaw_rad)) < v.settle_yaw_rad)
+        return CapturePolicy(ideal_error_m=v.settle_position_m,
+                             tolerance_m=capture_tolerance_m(row.tolerance_m,
+                                                             v.capture_tolerance_m),
+                             latency_s=v.capture_latency_s, max_yaw_rad=v.settle_yaw_rad,
+                             window_s=v.capture_window_s)
+
+    def _sample(self, target: NedSetpoint, s: VehicleState) -> Sample | None:
+        if s.pose is None or s.position_time_s is None or s.speed_m_s is None:
+            return None
+        return Sample(time_s=s.position_time_s, error_m=_distance_m(s.pose, target),
+                      speed_m_s=s.speed_m_s,
+                      yaw_error_rad=abs(wrap_pi(s.pose.yaw_rad - target.yaw_rad)),
+                      accuracy_m=s.estimate_accuracy_m)
+
+    def _choose_moment(self, target: NedSetpoint, policy: CapturePolicy
+                       ) -> tuple[VehicleState | None, Chooser]:
+        """Hover, then wait for the best moment of the window (link/capture_policy.py);
+        returns the state to trigger at (None: none came within the tolerance)."""
+        chooser = Chooser(policy, self.clock.now_s())
+        seen: list[float | None] = [None]
+        chosen: list[VehicleState | None] = [None]
+
+        def decide(s: VehicleState) -> bool:
+            sample = self._sample(target, s)
+            if sample is None or sample.time_s == seen[0]:
+                return False
+            seen[0] = sample.time_s
+            verdict = chooser.offer(sample)
+            if verdict is Verdict.TAKE:
+                chosen[0] = s
+            return verdict is not Verdict.WAIT
+
+        self._wait(decide, policy.window_s + CAPTURE_WAIT_MARGIN_S)
+        return chosen[0], chooser
 
     def _capture_at(self, row_index: int) -> None:
         v = self.vehicle
@@ -753,21 +871,19 @@ class Flight:
         k = self._capture_rows.index(row_index)
         target = self.alignment.to_ned(_row_pose(row))
         self.stream.hold(target)
-        since = self.clock.now_s()
-        settled = self._wait(lambda s: self._settled(target, s, since), SETTLE_TIMEOUT_S)
-        if settled is None:
-            self._record_missing(k, row_index, f"did not settle within {SETTLE_TIMEOUT_S:g} s")
-            return
         self._pause(row.hold_s if row.hold_s > 0 else v.hold_s)
-        state = self.telemetry.state()
-        if not self._settled(target, state, since):
-            # drifted during the hold (a gust, a late estimate): settle again, once
-            since = self.clock.now_s()
-            if self._wait(lambda s: self._settled(target, s, since), SETTLE_TIMEOUT_S) is None:
-                self._record_missing(k, row_index, "drifted off the pose during the hold "
-                                     f"and did not settle again within {SETTLE_TIMEOUT_S:g} s")
-                return
-            state = self.telemetry.state()
+        policy = self._policy(row)
+        state, chooser = self._choose_moment(target, policy)
+        if state is None:
+            if chooser.samples == 0:
+                reason = f"no position from the vehicle during the {policy.window_s:g} s window"
+            else:
+                reason = (f"never within the tolerance of {policy.tolerance_m:.2f} m (yaw within "
+                          f"{math.degrees(policy.max_yaw_rad):.1f} deg) during the "
+                          f"{policy.window_s:g} s window; best {chooser.lowest_m:.2f} m")
+            self._record_missing(k, row_index, reason)
+            return
+        sample = self._sample(target, state)
         # a link loss inside raises _LinkLost; the retry at this row continues the same
         # capture (same sequence number, the image asked for by index first)
         result = self.camera.capture(k, poll=self._poll)
@@ -777,21 +893,26 @@ class Flight:
             self._record_missing(k, row_index, result.reason, unconfirmed=result.unconfirmed)
             return
         planned = _row_pose(row)
-        actual = self.alignment.to_cloud(state.pose) if state.pose is not None else None
-        pos_err = yaw_err = None
-        if actual is not None:
-            pos_err = math.dist((planned.x_m, planned.y_m, planned.z_m),
-                                (actual.x_m, actual.y_m, actual.z_m))
-            yaw_err = abs(wrap_pi(actual.yaw_rad - planned.yaw_rad))
+        actual = self.alignment.to_cloud(state.pose)
+        pos_err = math.dist((planned.x_m, planned.y_m, planned.z_m),
+                            (actual.x_m, actual.y_m, actual.z_m))
+        yaw_err = abs(wrap_pi(actual.yaw_rad - planned.yaw_rad))
         record = CaptureRecord(index=k, row=row_index, planned=planned, actual=actual,
                                position_error_m=pos_err, yaw_error_rad=yaw_err,
-                               time_s=state.time_boot_s or self.clock.now_s(),
-                               image_index=result.image_index, attempts=result.attempts)
+                               time_s=state.position_time_s or self.clock.now_s(),
+                               image_index=result.image_index, attempts=result.attempts,
+                               speed_m_s=sample.speed_m_s, accuracy_m=sample.accuracy_m,
+                               tolerance_m=policy.tolerance_m)
         self._captures.append(record)
         self.log.event("capture", index=k, row=row_index, image_index=result.image_index,
                        planned=_pose_dict(planned), actual=_pose_dict(actual),
-                       position_error_m=None if pos_err is None else round(pos_err, 4),
-                       yaw_error_rad=None if yaw_err is None else round(yaw_err, 5),
+                       position_error_m=round(pos_err, 4), yaw_error_rad=round(yaw_err, 5),
+                       speed_m_s=round(sample.speed_m_s, 4),
+                       score_m=round(policy.score_m(sample), 4),
+                       accuracy_m=None if sample.accuracy_m is None else round(
+                           sample.accuracy_m, 4),
+                       tolerance_m=round(policy.tolerance_m, 4),
+                       waited_s=round(sample.time_s - chooser.start_s, 3),
                        time_s=round(record.time_s, 3), confirmed_s=round(result.time_s, 3),
                        attempts=result.attempts, confirmation=result.source,
                        sequence=result.sequence)

@@ -7,6 +7,11 @@ waits on the mission: the mission hands it either a fixed target (``hold``) or a
 motion (``follow``: a function of vehicle time since the motion began), and every tick
 sends what that gives *now*. The mission never has to be on time for the vehicle to be
 safe.
+
+A motion may give a ``Setpoint`` with the velocity (and acceleration) of the planned
+motion as feed-forward: a position-only target makes the vehicle's position controller
+chase a moving point with lag, cutting the corners of the path (ArduPilot SITL: 0.29 m
+on the demo mission); with the velocity the controller moves with the setpoint.
 """
 
 from __future__ import annotations
@@ -14,12 +19,29 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from link import wire
 from link.telemetry import VehicleClockEstimate
 from mission.frames import NedSetpoint
 
-Motion = Callable[[float], NedSetpoint]
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """A target pose with optional feed-forward, local NED (m/s, m/s2)."""
+
+    pose: NedSetpoint
+    velocity_m_s: Vec3 | None = None
+    accel_m_s2: Vec3 | None = None
+
+
+Motion = Callable[[float], NedSetpoint | Setpoint]
+
+
+def _as_setpoint(target: NedSetpoint | Setpoint) -> Setpoint:
+    return target if isinstance(target, Setpoint) else Setpoint(target)
 
 
 class SetpointStream:
@@ -57,7 +79,7 @@ class SetpointStream:
         with self._lock:
             self._motion = motion
             self._motion_start_s = start
-            self._last = motion(0.0)
+            self._last = _as_setpoint(motion(0.0)).pose
         return start
 
     def current(self) -> NedSetpoint | None:
@@ -65,12 +87,12 @@ class SetpointStream:
         with self._lock:
             return self._last
 
-    def _target_now(self) -> NedSetpoint | None:
+    def _target_now(self) -> Setpoint | None:
         with self._lock:
             if self._motion is None:
                 return None
-            target = self._motion(self._clock.now_s() - self._motion_start_s)
-            self._last = target
+            target = _as_setpoint(self._motion(self._clock.now_s() - self._motion_start_s))
+            self._last = target.pose
             return target
 
     # ------------------------------------------------------------ the loop
@@ -102,9 +124,10 @@ class SetpointStream:
         while not self._stop.is_set():
             target = self._target_now()
             if target is not None:
-                self._link.send_position_target(self._clock.now_s(), target.north_m,
-                                                target.east_m, target.down_m,
-                                                target.yaw_rad)
+                pose = target.pose
+                self._link.send_position_target(self._clock.now_s(), pose.north_m,
+                                                pose.east_m, pose.down_m, pose.yaw_rad,
+                                                target.velocity_m_s, target.accel_m_s2)
                 self.sent += 1
             next_wall += self._clock.wall_for(self.period_s)
             now = time.monotonic()

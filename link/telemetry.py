@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from link import wire
+from link.estimate import EstimateFilter
 from mission.frames import NedSetpoint
 
 # How much of the recent past the clock-rate estimate looks at (wall seconds), and how
@@ -151,6 +152,7 @@ class VehicleState:
     battery_percent: float | None = None
     battery_voltage_v: float | None = None
     estimate_ok: bool | None = None  # None: the vehicle sends no estimator status
+    estimate_accuracy_m: float | None = None  # the estimator's own 1-sigma, if reported
     heartbeat_s: float | None = None  # vehicle clock at the last vehicle heartbeat
 
     @property
@@ -175,9 +177,11 @@ class Change:
 class Telemetry:
     """Keeps the bound vehicle's latest state; ``wait_for`` runs on its clock."""
 
-    def __init__(self, link: wire.Wire, autopilot_component: int = wire.AUTOPILOT_COMPONENT_ID
-                 ) -> None:
+    def __init__(self, link: wire.Wire, autopilot_component: int = wire.AUTOPILOT_COMPONENT_ID,
+                 estimate_hysteresis_s: float = 0.0) -> None:
         self.clock = VehicleClockEstimate()
+        self.estimate = EstimateFilter(estimate_hysteresis_s)
+        self._params: dict[tuple[int, str], wire.ParamValue] = {}
         self._cond = threading.Condition()
         self._state = VehicleState()
         self._changes: collections.deque[Change] = collections.deque(maxlen=1000)
@@ -254,9 +258,15 @@ class Telemetry:
                 battery_voltage_v=(event.voltage_v if event.voltage_v is not None
                                    else s.battery_voltage_v))
         elif isinstance(event, wire.PositionEstimate):
-            if s.estimate_ok is not None and s.estimate_ok != event.valid:
-                self._note("estimate", event.valid)
-            self._state = replace(s, estimate_ok=event.valid)
+            if event.accuracy_m is not None:
+                s = self._state = replace(s, estimate_accuracy_m=event.accuracy_m)
+            change = self.estimate.offer(event.valid, event.source, self.clock.now_s())
+            if change is not None:
+                if s.estimate_ok is not None:
+                    self._note("estimate", change)
+                self._state = replace(s, estimate_ok=change.valid)
+        elif isinstance(event, wire.ParamValue):
+            self._params[(event.component_id, event.name)] = event
         elif isinstance(event, wire.StatusText):
             self._note("text", event.text, event.severity)
 
@@ -273,6 +283,11 @@ class Telemetry:
             out = list(self._changes)
             self._changes.clear()
             return out
+
+    def param(self, component_id: int, name: str) -> wire.ParamValue | None:
+        """The last PARAM_VALUE of ``name`` from ``component_id`` (None: not heard)."""
+        with self._cond:
+            return self._params.get((component_id, name))
 
     def heartbeats(self) -> dict[tuple[int, int], wire.Heartbeat]:
         """The last heartbeat of every (system, component) heard."""

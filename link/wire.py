@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import enum
 import hashlib
+import math
 import os
 import struct
 import threading
@@ -176,6 +177,21 @@ class PositionEstimate:
 
     valid: bool
     source: str  # which message said so
+    accuracy_m: float | None = None  # 1-sigma horizontal accuracy, where the message has it
+
+
+@dataclass(frozen=True, slots=True)
+class ParamValue:
+    """PARAM_VALUE as sent: ``value`` decodes it for the sender's integer encoding."""
+
+    component_id: int
+    name: str
+    wire_value: float
+    param_type: int
+
+    def value(self, bytewise: bool) -> float:
+        """The number (``bytewise``: PX4's encoding of integers; see ``decode_param``)."""
+        return decode_param(self.wire_value, self.param_type, bytewise)
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,7 +237,8 @@ class CaptureStatus:
 
 
 Event = (Heartbeat | LocalPosition | Attitude | ClockSample | LandedState | Battery
-         | PositionEstimate | StatusText | CommandAck | ImageCaptured | CaptureStatus)
+         | PositionEstimate | StatusText | CommandAck | ImageCaptured | CaptureStatus
+         | ParamValue)
 
 
 @dataclass(slots=True)
@@ -302,6 +319,22 @@ _NOT_CLOCK_SAMPLES = frozenset({"LOCAL_POSITION_NED", "ATTITUDE", "CAMERA_IMAGE_
 """LOCAL_POSITION_NED and ATTITUDE sample the clock themselves; see _decode."""
 
 
+_INT_PARAM_TYPES = frozenset({_mav.MAV_PARAM_TYPE_UINT8, _mav.MAV_PARAM_TYPE_INT8,
+                               _mav.MAV_PARAM_TYPE_UINT16, _mav.MAV_PARAM_TYPE_INT16,
+                               _mav.MAV_PARAM_TYPE_UINT32, _mav.MAV_PARAM_TYPE_INT32})
+
+
+def decode_param(wire_value: float, param_type: int, bytewise: bool) -> float:
+    """A PARAM_VALUE's number: PX4 packs integers as the int's bytes in the float field
+    (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), ArduPilot casts them to float."""
+    if not bytewise or param_type not in _INT_PARAM_TYPES:
+        return float(wire_value)
+    raw = struct.pack("<f", wire_value)
+    if param_type == _mav.MAV_PARAM_TYPE_UINT32:
+        return float(struct.unpack("<I", raw)[0])
+    return float(struct.unpack("<i", raw)[0])
+
+
 def _decode(msg) -> list[Event]:
     """Turn one pymavlink message into the values link/ understands (maybe none)."""
     kind = msg.get_type()
@@ -343,7 +376,10 @@ def _decode(msg) -> list[Event]:
         flags = msg.flags
         ok = ((flags & _ESTIMATOR_POS_OK) == _ESTIMATOR_POS_OK
               or (flags & _ESTIMATOR_REL_OK) == _ESTIMATOR_REL_OK)
-        out.append(PositionEstimate(ok, "estimator_status"))
+        accuracy = float(msg.pos_horiz_accuracy)
+        out.append(PositionEstimate(ok, "estimator_status",
+                                    accuracy if math.isfinite(accuracy) and accuracy > 0
+                                    else None))
     elif kind == "EKF_STATUS_REPORT":
         flags = msg.flags
         ok = ((flags & _EKF_POS_OK) == _EKF_POS_OK or (flags & _EKF_REL_OK) == _EKF_REL_OK)
@@ -362,6 +398,11 @@ def _decode(msg) -> list[Event]:
                                  ok=msg.capture_result == 1,
                                  time_boot_s=msg.time_boot_ms / 1000.0,
                                  source="camera_image_captured"))
+    elif kind == "PARAM_VALUE":
+        name = msg.param_id if isinstance(msg.param_id, str) else bytes(
+            msg.param_id).decode("ascii", "replace")
+        out.append(ParamValue(comp, name.rstrip("\x00"), float(msg.param_value),
+                              int(msg.param_type)))
     elif kind == "CAMERA_CAPTURE_STATUS":
         out.append(CaptureStatus(component_id=comp, image_count=int(msg.image_count)))
     elif kind == "CAMERA_FEEDBACK":
@@ -373,6 +414,16 @@ def _decode(msg) -> list[Event]:
     if boot_ms is not None and kind not in _NOT_CLOCK_SAMPLES:
         out.append(ClockSample(boot_ms / 1000.0))
     return out
+
+
+_ACCEL_IGNORE = (_mav.POSITION_TARGET_TYPEMASK_AX_IGNORE
+                 | _mav.POSITION_TARGET_TYPEMASK_AY_IGNORE
+                 | _mav.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+_MASK_POS_VEL_ACC_YAW = _mav.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE  # = 2048
+_MASK_POS_VEL_YAW = _MASK_POS_VEL_ACC_YAW | _ACCEL_IGNORE  # = 2496
+_MASK_POS_YAW = (_MASK_POS_VEL_YAW | _mav.POSITION_TARGET_TYPEMASK_VX_IGNORE
+                 | _mav.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                 | _mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE)  # = 2552
 
 
 class Wire:
@@ -579,20 +630,29 @@ class Wire:
             _mav.MAV_TYPE_GCS, _mav.MAV_AUTOPILOT_INVALID, 0, 0, _mav.MAV_STATE_ACTIVE))
 
     def send_position_target(self, time_boot_s: float, north_m: float, east_m: float,
-                             down_m: float, yaw_rad: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED, position and yaw (mask 2552), local NED."""
+                             down_m: float, yaw_rad: float,
+                             velocity_m_s: tuple[float, float, float] | None = None,
+                             accel_m_s2: tuple[float, float, float] | None = None) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED in local NED: position and yaw (mask 2552), with
+        velocity feed-forward (2496) and acceleration too (2048) when given."""
         target = self.bound_system or 0
-        mask = (_mav.POSITION_TARGET_TYPEMASK_VX_IGNORE
-                | _mav.POSITION_TARGET_TYPEMASK_VY_IGNORE
-                | _mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-                | _mav.POSITION_TARGET_TYPEMASK_AX_IGNORE
-                | _mav.POSITION_TARGET_TYPEMASK_AY_IGNORE
-                | _mav.POSITION_TARGET_TYPEMASK_AZ_IGNORE
-                | _mav.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)  # = 2552
+        mask = _MASK_POS_YAW
+        vel = (0.0, 0.0, 0.0)
+        acc = (0.0, 0.0, 0.0)
+        if velocity_m_s is not None:
+            mask, vel = _MASK_POS_VEL_YAW, velocity_m_s
+            if accel_m_s2 is not None:
+                mask, acc = _MASK_POS_VEL_ACC_YAW, accel_m_s2
         boot_ms = int(max(0.0, time_boot_s) * 1000) & 0xFFFFFFFF
         self._send(self._conn.mav.set_position_target_local_ned_encode(
             boot_ms, target, AUTOPILOT_COMPONENT_ID, _mav.MAV_FRAME_LOCAL_NED, mask,
-            north_m, east_m, down_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_rad, 0.0))
+            north_m, east_m, down_m, *vel, *acc, yaw_rad, 0.0))
+
+    def send_param_read(self, component_id: int, name: str) -> None:
+        """PARAM_REQUEST_READ of ``name`` (by name: index -1); the answer is a ParamValue."""
+        target = self.bound_system or 0
+        self._send(self._conn.mav.param_request_read_encode(
+            target, component_id, name.encode("ascii"), -1))
 
     def send_command(self, component_id: int, command: Command,
                      params: tuple[float, float, float, float, float, float, float],

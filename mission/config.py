@@ -227,6 +227,27 @@ class VehicleConfig:
                               hi=90)
     home_lon_deg: float = num("longitude of the take-off point", lo=-180, hi=180)
     home_alt_m: float = num("altitude (MSL) of the take-off point", lo=-500, hi=9000)
+    # capture policy, tracking and second chances (issue 9; docs/flying.md explains them)
+    capture_window_s: float = num("after the hover of hold_s, look this long for the best "
+                                  "moment to take a photograph", lo=0, hi=120, default=8.0)
+    capture_tolerance_m: float = num("position error a photograph may have when path.csv "
+                                     "gives no tolerance_m", lo=0, lo_open=True, hi=10,
+                                     default=0.35)
+    capture_latency_s: float = num("trigger to exposure: the speed times this is added to "
+                                   "the measured error", lo=0, hi=5, default=0.3)
+    expected_hover_error_m: float = num("typical position error of this vehicle in hover "
+                                        "(PX4 SIH about 0.2 m); plans with less tolerance "
+                                        "are warned about", lo=0, hi=10, default=0.2)
+    capture_passes: int = whole("revisits of the missing captures before returning home",
+                                lo=0, hi=5, default=1)
+    setpoint_feed_forward: str = choice("what the setpoints carry besides position and yaw",
+                                        ("none", "velocity", "acceleration"),
+                                        default="none")
+    max_cross_track_m: float = num("hold and report when the vehicle is farther than this "
+                                   "off the planned segment (a share of the plan's "
+                                   "clearance)", lo=0, lo_open=True, hi=50, default=0.3)
+    estimate_hysteresis_s: float = num("a position-estimate change counts once it has "
+                                       "lasted this long", lo=0, hi=30, default=1.0)
 
 
 # --------------------------------------------------------------------------- mission

@@ -84,3 +84,8 @@ class Alignment:
         yaw_cloud = wrap_pi(math.pi / 2 - ned.yaw_rad + self.heading_rad)
         return CloudPose(x_m=self.origin_m[0] + dx, y_m=self.origin_m[1] + dy,
                          z_m=self.origin_m[2] - ned.down_m, yaw_rad=yaw_cloud)
+
+    def vector_to_ned(self, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        """A cloud-frame vector (velocity m/s, acceleration m/s2) to (north, east, down)."""
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return (-s * v[0] + c * v[1], c * v[0] + s * v[1], -v[2])

@@ -3,7 +3,10 @@
 ``path.csv`` (header ``x,y,z,yaw,hold_s,capture``) is what the planner writes and the
 flight client reads. Positions are meters in the cloud's frame (z up); yaw is radians
 counter-clockwise from +x, the direction the camera looks; ``hold_s`` is the hover
-before the capture; ``capture`` is 1 where an image is taken, 0 on via-points.
+before the capture; ``capture`` is 1 where an image is taken, 0 on via-points. An
+optional seventh column ``tolerance_m`` (written by the planner from each capture's P7
+and clearance margins; an empty field or no column: the vehicle.yaml default) is how
+far the vehicle may be off the pose before the photograph no longer serves the plan.
 
 The thesis's MRS format is headerless ``x,y,z,yaw`` sampled every ``dt``: a run of
 identical rows is a hover, and a hover of at least ``hold_s`` is a capture point.
@@ -21,6 +24,9 @@ from pathlib import Path
 from mission.errors import InputError, one_line
 
 HEADER = ("x", "y", "z", "yaw", "hold_s", "capture")
+OPTIONAL_COLUMNS = ("tolerance_m",)
+"""Columns a path.csv may add after HEADER, in this order."""
+_MAX_TOLERANCE_M = 100.0
 _MAX_HOLD_S = 3600.0
 
 
@@ -34,6 +40,7 @@ class PathRow:
     yaw_rad: float
     hold_s: float
     capture: bool
+    tolerance_m: float | None = None  # None: vehicle.yaml's capture_tolerance_m
 
     @property
     def position_m(self) -> tuple[float, float, float]:
@@ -103,31 +110,49 @@ def _lines(text: str) -> Iterable[tuple[int, list[str]]]:
         raise InputError(f"line {reader.line_num}: malformed CSV: {error}") from None
 
 
+def _tolerance(text: str, where: str) -> float | None:
+    """The optional ``tolerance_m`` field: empty is None, else a positive length."""
+    if not text.strip():
+        return None
+    value = _number(text, where, "tolerance_m")
+    if not 0 < value <= _MAX_TOLERANCE_M:
+        raise InputError(f"{where}, column 'tolerance_m': {value:g} is outside (0, "
+                         f"{_MAX_TOLERANCE_M:g}] m")
+    return value
+
+
 def parse_path_csv(text: str, source: str) -> MissionPath:
     """Parse ``path.csv`` text; errors name ``source``, the line and the column."""
     rows: list[PathRow] = []
-    header_seen = False
+    header: tuple[str, ...] | None = None
     try:
         lines = list(_lines(text))
     except InputError as error:
         raise InputError(f"{source}: {error}") from None
     for number, fields in lines:
         where = f"{source}: line {number}"
-        if not header_seen:
+        if header is None:
             names = tuple(f.strip() for f in fields)
-            if names != HEADER:
+            extra = names[len(HEADER):]
+            if names[:len(HEADER)] != HEADER or extra != OPTIONAL_COLUMNS[:len(extra)]:
                 raise InputError(f"{where}: expected the header {','.join(HEADER)}, got "
                                  f"{one_line(','.join(names))[:80]}")
-            header_seen = True
+            header = names
             continue
+        tolerance = None
+        if len(header) > len(HEADER) and len(fields) == len(header):
+            tolerance = _tolerance(fields[len(HEADER)], where)
+            fields = fields[:len(HEADER)]
+        elif len(fields) != len(header):
+            _parse_row(fields, where, header)  # the column-count message
         x, y, z, yaw, hold, capture = _parse_row(fields, where, HEADER)
         if hold < 0 or hold > _MAX_HOLD_S:
             raise InputError(f"{where}, column 'hold_s': {hold:g} is outside [0, "
                              f"{_MAX_HOLD_S:g}] s")
         if capture not in (0.0, 1.0):
             raise InputError(f"{where}, column 'capture': must be 0 or 1, got {capture:g}")
-        rows.append(PathRow(x, y, z, yaw, hold, capture == 1.0))
-    if not header_seen:
+        rows.append(PathRow(x, y, z, yaw, hold, capture == 1.0, tolerance))
+    if header is None:
         raise InputError(f"{source}: empty file (expected the header {','.join(HEADER)})")
     if not rows:
         raise InputError(f"{source}: no rows after the header")
@@ -140,11 +165,16 @@ def read_path_csv(path: Path) -> MissionPath:
 
 
 def format_path_csv(mission: MissionPath) -> str:
-    """The text of ``path.csv`` (millimetre positions, microradian yaw)."""
-    out = [",".join(HEADER)]
+    """The text of ``path.csv`` (millimetre positions, microradian yaw); the
+    ``tolerance_m`` column only when some row has one."""
+    tolerances = any(r.tolerance_m is not None for r in mission.rows)
+    out = [",".join(HEADER + (OPTIONAL_COLUMNS[:1] if tolerances else ()))]
     for r in mission.rows:
-        out.append(f"{r.x_m:.4f},{r.y_m:.4f},{r.z_m:.4f},{r.yaw_rad:.6f},{r.hold_s:.3f},"
-                   f"{int(r.capture)}")
+        line = (f"{r.x_m:.4f},{r.y_m:.4f},{r.z_m:.4f},{r.yaw_rad:.6f},{r.hold_s:.3f},"
+                f"{int(r.capture)}")
+        if tolerances:
+            line += "," + ("" if r.tolerance_m is None else f"{r.tolerance_m:.4f}")
+        out.append(line)
     return "\n".join(out) + "\n"
 
 

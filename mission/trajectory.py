@@ -102,6 +102,28 @@ class SegmentMotion:
         return pose, (speed * ux, speed * uy, speed * uz)
 
 
+    def acceleration(self, t_s: float) -> Vec3:
+        """Acceleration (m/s2, cloud frame) ``t_s`` after leaving ``start`` (the profile's
+        constant +a / 0 / -a along the segment; 0 outside it)."""
+        if t_s <= 0 or t_s >= self.duration_s or self.length_m <= _TINY_M:
+            return _ZERO_VELOCITY
+        ta = self.accel_time_s
+        along = (self.accel_m_s2 if t_s < ta
+                 else -self.accel_m_s2 if t_s > self.duration_s - ta else 0.0)
+        return tuple(along * (e - s) / self.length_m for e, s in
+                     zip(self.end_m, self.start_m, strict=True))
+
+    @property
+    def start_m(self) -> Vec3:
+        """``start``'s position."""
+        return (self.start.x_m, self.start.y_m, self.start.z_m)
+
+    @property
+    def end_m(self) -> Vec3:
+        """``end``'s position."""
+        return (self.end.x_m, self.end.y_m, self.end.z_m)
+
+
 def _speed_limit_along(dx: float, dy: float, dz: float, length_m: float,
                        limits: VehicleConfig) -> float:
     """Largest speed along the direction whose parts respect the h and v limits."""
