@@ -31,9 +31,9 @@ home_alt_m: 219.0
 # capture policy, tracking, second chances (docs/flying.md, "Capturing in a real hover")
 capture_window_s: 8.0         # after hold_s, look this long for the best moment to shoot
 capture_tolerance_m: 0.35     # allowed error where path.csv has no tolerance_m column
-capture_latency_s: 0.3        # trigger to exposure: speed x this is added to the error
+capture_latency_s: 0.15       # trigger to exposure: speed x this is added to the error
 expected_hover_error_m: 0.2   # this vehicle's hover error (PX4 SIH ~0.2 m); warns on tight plans
 capture_passes: 1             # revisits of missing captures before returning home
 setpoint_feed_forward: none   # none, velocity or acceleration (with position and yaw)
-max_cross_track_m: 0.3        # off the planned segment by more: hold and report
+max_cross_track_m: 0.45       # off the planned segment by more: hold (0.75 x demo clearance)
 estimate_hysteresis_s: 1.0    # a position-estimate change counts after lasting this long

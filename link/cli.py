@@ -79,6 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", type=Path, default=None, metavar="LOG_DIR",
                    help="fly only the captures not yet confirmed in LOG_DIR's flight log, "
                         "and append to it")
+    p.add_argument("--no-camera-check", action="store_true",
+                   help="fly even when the vehicle reports no camera (TRIG_MODE / CAM1_TYPE 0)")
     p.add_argument("--system-id", type=int, default=None, metavar="N",
                    help="fly the vehicle with MAVLink system id N (default: the one vehicle "
                         "heard; with several, fly-mission refuses to guess)")
@@ -286,7 +288,8 @@ def _main(argv: Sequence[str] | None) -> int:
         sim, link = _start_sim(args, log_dir)
     info = {"dry_run": args.dry_run, "argv": list(argv) if argv is not None else sys.argv[1:]}
     options = FlightOptions(connection=link, log_dir=log_dir, done_rows=done,
-                            signing_key=key, system_id=args.system_id, session_info=info)
+                            signing_key=key, system_id=args.system_id, session_info=info,
+                            camera_check=not args.no_camera_check)
     try:
         with LiveProgress(console) as progress:
             result = Flight(path, vehicle, options, progress).run()

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-from link import autopilots, wire
+from link import autopilots, camera_check, wire
 from link.autopilots import Flavour
 from link.camera import CameraClient, Confirmation
 from link.capture_policy import CapturePolicy, Chooser, Sample, Verdict, capture_tolerance_m
@@ -49,7 +49,7 @@ from link.estimate import PREFERRED_SOURCE
 from link.flight_log import FlightLog
 from link.offboard import Setpoint, SetpointStream
 from link.telemetry import STREAM_RATES_HZ, Telemetry, VehicleState
-from link.tracking import SegmentTrack, cross_track_m
+from link.tracking import SegmentTrack, SegmentWatch, cross_track_m
 from mission.config import VehicleConfig
 from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
 from mission.path import MissionPath, PathRow
@@ -87,6 +87,10 @@ HEARTBEAT_PERIOD_S = 1.0
 """Our GCS heartbeat period."""
 TRACK_RECOVER_S = 10.0
 """Off the track beyond max_cross_track_m: the vehicle must be back near it within this."""
+ARRIVE_TIMEOUT_S = 5.0
+"""After a motion ends, wait at most this for the vehicle to arrive before going on."""
+TRACK_BACK_SHARE = 2.0 / 3.0
+"""...and back within this share of max_cross_track_m (below it: no hold-resume chatter)."""
 CAPTURE_WAIT_MARGIN_S = 2.0
 """The capture window's wait ends this long after the window (no position at all)."""
 
@@ -187,6 +191,7 @@ class FlightOptions:
     done_rows: frozenset[int] = frozenset()
     signing_key: bytes | None = None
     system_id: int | None = None  # fly only this system (None: the only vehicle heard)
+    camera_check: bool = True  # refuse before arming when the vehicle has no camera
     session_info: dict = field(default_factory=dict)
 
 
@@ -265,7 +270,8 @@ class Flight:
         self.clock = self.telemetry.clock
         self.commander = Commander(link, self.clock, self.vehicle.command_timeout_s,
                                    self.vehicle.command_retries)
-        self.stream = SetpointStream(link, self.clock, self.vehicle.setpoint_rate_hz)
+        self.stream = SetpointStream(link, self.clock, self.vehicle.setpoint_rate_hz,
+                                     self.vehicle.setpoint_feed_forward)
         skipped = len([r for r in self._capture_rows if r in self.options.done_rows])
         log.event("session_start", path=self.path.source, path_sha256=path_digest(self.path),
                   rows=len(self.path.rows), captures=len(self._capture_rows),
@@ -499,7 +505,7 @@ class Flight:
         self.telemetry.estimate.prefer(PREFERRED_SOURCE.get(flavour.name))
         self.link.bind(beat.system_id, frozenset({beat.component_id})
                        | wire.CAMERA_COMPONENT_IDS)
-        self.telemetry._autopilot_component = beat.component_id
+        self.telemetry.autopilot_component = beat.component_id
         self.log.event("connected", system_id=beat.system_id, component_id=beat.component_id,
                        autopilot=flavour.name, peer=self.link.peer)
         self._note(f"connected to system {beat.system_id} ({flavour.name})")
@@ -513,6 +519,7 @@ class Flight:
         self._pause(min(CAMERA_DISCOVERY_S, v.connect_timeout_s))
         cameras = sorted(c for (sysid, c), hb in self.telemetry.heartbeats().items()
                          if sysid == beat.system_id and hb.is_camera)
+        self._camera_components = tuple(cameras)
         if cameras and not flavour.camera_on_autopilot:
             camera_component = cameras[0]
         else:
@@ -568,7 +575,38 @@ class Flight:
             got = self._wait(lambda s: self.telemetry.position_valid(s), v.arm_timeout_s)
             if got is None:
                 self._probe_arming()
+        if self.options.camera_check:
+            self._check_camera()
         self.log.event("preflight_ok", battery_percent=state.battery_percent)
+
+    def _read_params(self, names: tuple[str, ...]) -> dict[str, float | None]:
+        """Read parameters of the autopilot by name, each retried like a command."""
+        v = self.vehicle
+        component = self.telemetry.autopilot_component
+        bytewise = self._flavour is autopilots.PX4  # PX4 packs integers byte-wise
+        out: dict[str, float | None] = {}
+        for name in names:
+            out[name] = None
+            for _ in range(v.command_retries + 1):
+                self.link.send_param_read(component, name)
+                got = self._wait(lambda _s, n=name: self.telemetry.param(component, n)
+                                 is not None, v.command_timeout_s)
+                if got is not None:
+                    out[name] = self.telemetry.param(component, name).value(bytewise)
+                    break
+        return out
+
+    def _check_camera(self) -> None:
+        """Refuse before arming when the vehicle cannot take and confirm a photograph."""
+        # ArduPilot triggers through its own camera library even with a camera component
+        components = () if self._flavour.camera_on_autopilot else self._camera_components
+        names = () if components else camera_check.PARAMS[self._flavour.name]
+        values = self._read_params(names)
+        verdict = camera_check.judge(self._flavour.name, components, values)
+        self.log.event("camera_check", ok=verdict.ok, how=verdict.how, params=values)
+        if not verdict.ok:
+            raise _Abort(Outcome.REFUSED, verdict.fix)
+        self._note(f"camera: {verdict.how}")
 
     # ================================================================== take-off
 
@@ -683,7 +721,10 @@ class Flight:
         ``setpoint_feed_forward``. The vehicle's distance from the segment is tracked
         (``row``: the row the segment ends at, for the log); past ``max_cross_track_m``
         the setpoint stops where it is until the vehicle is back near the line, then
-        the rest of the segment is flown.
+        the rest of the segment is flown. The next segment starts once the vehicle has
+        arrived (within the larger of settle_position_m and expected_hover_error_m), or
+        ARRIVE_TIMEOUT_S after the motion: starting it while the vehicle lags behind
+        cut the corners (ArduPilot SITL: 0.29 m, position-only setpoints).
         """
         v = self.vehicle
         align = self.alignment
@@ -691,25 +732,31 @@ class Flight:
         track = SegmentTrack(-1 if row is None else row,
                              (a_ned.north_m, a_ned.east_m, a_ned.down_m),
                              (b_ned.north_m, b_ned.east_m, b_ned.down_m))
+        arrive_m = max(v.settle_position_m, v.expected_hover_error_m)
         start_row = a
         while True:
             motion = segment_motion(start_row, b, v)
             start = self.stream.follow(self._setpoints(motion))
-            end_s = start + motion.duration_s
-            seen = [None]
+            watch = SegmentWatch(track, start + motion.duration_s,
+                                 None if row is None else v.max_cross_track_m, arrive_m)
+            seen: list[float | None] = [None]
 
-            def off_track(s: VehicleState, seen: list = seen, end_s: float = end_s) -> bool:
-                if s.pose is not None and s.position_time_s != seen[0]:
-                    seen[0] = s.position_time_s
-                    p = s.pose
-                    if track.add((p.north_m, p.east_m, p.down_m)) > v.max_cross_track_m:
-                        return True
-                return self.clock.now_s() >= end_s
+            def done(s: VehicleState, watch: SegmentWatch = watch, seen: list = seen) -> bool:
+                fresh = s.pose is not None and s.position_time_s != seen[0]
+                seen[0] = s.position_time_s
+                p = s.pose
+                return watch.offer((p.north_m, p.east_m, p.down_m) if fresh else None,
+                                   self.clock.now_s())
 
-            self._wait(off_track, motion.duration_s + 1.0)
-            if self.clock.now_s() >= end_s:
+            self._wait(done, motion.duration_s + ARRIVE_TIMEOUT_S)
+            if not watch.off_track:
                 break
             start_row = self._hold_for_track(track)
+        if not watch.arrived:
+            self.log.event("arrival_late", row=track.row, arrive_m=arrive_m,
+                           time_s=self.clock.now_s())
+        if row is None:
+            return
         self._segments.append(track)
         self.log.event("segment", row=track.row, samples=track.samples,
                        max_cross_track_m=round(track.max_m, 4),
@@ -731,7 +778,8 @@ class Flight:
 
     def _hold_for_track(self, track: SegmentTrack) -> PathRow:
         """Off the track by more than max_cross_track_m: stop the setpoint, wait for the
-        vehicle to come back within half of it, report; returns where to go on from."""
+        vehicle to come back within TRACK_BACK_SHARE of it, report; returns where to go
+        on from."""
         v = self.vehicle
         here = self.stream.current()
         self.stream.hold(here)
@@ -744,7 +792,7 @@ class Flight:
         def back(s: VehicleState) -> bool:
             return s.pose is not None and cross_track_m(
                 (s.pose.north_m, s.pose.east_m, s.pose.down_m), track.a, track.b
-            ) <= v.max_cross_track_m / 2
+            ) <= v.max_cross_track_m * TRACK_BACK_SHARE
         if self._wait(back, TRACK_RECOVER_S) is None:
             raise _Abort(Outcome.REFUSED, f"the vehicle stayed more than "
                                           f"{v.max_cross_track_m:g} m off the planned "
@@ -759,22 +807,50 @@ class Flight:
         last_needed = todo[-1] if todo else 0
         self.reporter.update(phase="mission", waypoints=len(rows), captures_total=len(todo),
                              captures_done=0)
+        self._fly(list(range(last_needed + 1)), set(todo))
+        self._second_chances()
+
+    def _fly(self, order: list[int], captures: set[int]) -> None:
+        """Fly the rows ``order`` (consecutive indices, either way: every segment is one
+        the planner proved clear), capturing at the rows in ``captures``; a lost link
+        is recovered and the flight goes on where it was."""
+        rows = self.path.rows
         resume_from: PathRow | None = None
-        i = 0
-        while i <= last_needed:
+        n = 0
+        while n < len(order):
+            i = order[n]
             try:
-                if i > 0 or resume_from is not None:
+                previous = rows[order[n - 1]] if n > 0 else None
+                if previous is not None or resume_from is not None:
                     self.reporter.update(waypoint=i + 1)
-                    self._move(resume_from or rows[i - 1], rows[i], row=i)
+                    self._move(resume_from or previous, rows[i], row=i)
                     resume_from = None
                 self._reached_row = i
                 self.log.event("waypoint", row=i, time_s=self.clock.now_s())
-                if rows[i].capture and i not in self.options.done_rows:
+                if i in captures:
                     self._capture_at(i)
                     self.reporter.update(captures_done=len(self._captures))
-                i += 1
+                n += 1
             except _LinkLost:
                 resume_from = self._recover_link(i)
+
+    def _second_chances(self) -> None:
+        """Before going home, revisit the captures still missing, ``capture_passes``
+        times: back along the path's own rows (no unplanned segment) to the farthest
+        one, photographing each on the way. The flight is the expensive part."""
+        here = self._reached_row
+        for attempt in range(self.vehicle.capture_passes):
+            missing = sorted({m.row for m in self._missing})
+            if not missing:
+                return
+            far = missing[0] if missing[0] <= here else missing[-1]
+            step = -1 if far <= here else 1
+            self._note(f"second chance {attempt + 1}: revisiting {len(missing)} missing "
+                       f"capture{'s' if len(missing) > 1 else ''}", 5)
+            self.log.event("revisit", attempt=attempt + 1, rows=missing,
+                           time_s=self.clock.now_s())
+            self._fly(list(range(here, far + step, step)), set(missing))
+            here = far
 
     def _recover_link(self, row_index: int) -> PathRow:
         """Wait for the vehicle to come back, take control again, return where it is.
@@ -868,6 +944,7 @@ class Flight:
     def _capture_at(self, row_index: int) -> None:
         v = self.vehicle
         row = self.path.rows[row_index]
+        self._missing = [m for m in self._missing if m.row != row_index]  # a second chance
         k = self._capture_rows.index(row_index)
         target = self.alignment.to_ned(_row_pose(row))
         self.stream.hold(target)

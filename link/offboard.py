@@ -47,7 +47,8 @@ def _as_setpoint(target: NedSetpoint | Setpoint) -> Setpoint:
 class SetpointStream:
     """Sends SET_POSITION_TARGET_LOCAL_NED at ``rate_hz`` (vehicle clock) while started."""
 
-    def __init__(self, link: wire.Wire, clock: VehicleClockEstimate, rate_hz: float) -> None:
+    def __init__(self, link: wire.Wire, clock: VehicleClockEstimate, rate_hz: float,
+                 feed_forward: str = "none") -> None:
         if not 0 < rate_hz <= 1000:
             raise ValueError(f"setpoint rate must be in (0, 1000] Hz, got {rate_hz}")
         self._link = link
@@ -60,13 +61,20 @@ class SetpointStream:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.sent = 0
+        # a fixed target goes out with zero feed-forward too: ArduPilot switches GUIDED's
+        # controller (position-only: its waypoint controller) by what a target carries,
+        # and the switch between a move and a hold upset it (0.08 m hover errors, not 0.03)
+        zero = (0.0, 0.0, 0.0)
+        self._hold_velocity = None if feed_forward == "none" else zero
+        self._hold_accel = zero if feed_forward == "acceleration" else None
 
     # ------------------------------------------------------------ what to send
 
     def hold(self, target: NedSetpoint) -> None:
         """Send ``target`` on every tick from now on."""
+        setpoint = Setpoint(target, self._hold_velocity, self._hold_accel)
         with self._lock:
-            self._motion = lambda _t, target=target: target
+            self._motion = lambda _t, setpoint=setpoint: setpoint
             self._motion_start_s = self._clock.now_s()
             self._last = target
 

@@ -185,7 +185,7 @@ class Telemetry:
         self._cond = threading.Condition()
         self._state = VehicleState()
         self._changes: collections.deque[Change] = collections.deque(maxlen=1000)
-        self._autopilot_component = autopilot_component
+        self.autopilot_component = autopilot_component
         self._heartbeats: dict[tuple[int, int], wire.Heartbeat] = {}
         self._track: list[tuple[float, NedSetpoint]] = []
         self._yaw_rad: float | None = None
@@ -218,7 +218,7 @@ class Telemetry:
         s = self._state
         if isinstance(event, wire.Heartbeat):
             self._heartbeats[(event.system_id, event.component_id)] = event
-            if not event.is_vehicle or event.component_id != self._autopilot_component:
+            if not event.is_vehicle or event.component_id != self.autopilot_component:
                 return
             if s.custom_mode != event.custom_mode:
                 self._note("mode", event.custom_mode)

@@ -57,3 +57,37 @@ class SegmentTrack:
     def mean_m(self) -> float:
         """Mean cross-track error (0 without samples)."""
         return self.total_m / self.samples if self.samples else 0.0
+
+
+class SegmentWatch:
+    """One flight of a segment's setpoint motion: is it off the track, has it arrived?
+
+    ``offer`` each new position; done (True) when the vehicle is off the track (beyond
+    ``limit_m``, once it has been within it: a vehicle still catching up with the
+    previous motion, such as PX4's climb, is not off *this* track), or when the
+    motion has ended (``now_s >= end_s``) and the vehicle is within ``arrive_m`` of the
+    segment's end: a next segment started before the vehicle arrives cuts the corner.
+    """
+
+    def __init__(self, track: SegmentTrack, end_s: float, limit_m: float | None,
+                 arrive_m: float) -> None:
+        self.track = track
+        self.end_s = end_s
+        self.limit_m = limit_m  # None: not checked (take-off, return: not planned segments)
+        self.arrive_m = arrive_m
+        self.near = False
+        self.off_track = False
+        self.arrived = False
+
+    def offer(self, position: Vec3 | None, now_s: float) -> bool:
+        """Record ``position`` (None: no new sample); True when the wait is over."""
+        if position is not None:
+            error = self.track.add(position)
+            limit = self.limit_m
+            if limit is not None:
+                self.near = self.near or error <= limit
+                if self.near and error > limit:
+                    self.off_track = True
+                    return True
+            self.arrived = math.dist(position, self.track.b) <= self.arrive_m
+        return now_s >= self.end_s and self.arrived

@@ -254,6 +254,29 @@ def _check_captures(path: MissionPath, vehicle: VehicleConfig) -> list[Finding]:
     return out
 
 
+_SHOWN_ROWS = 8  # rows named in a tolerance warning, so it stays one line
+
+
+def check_tolerances(path: MissionPath, vehicle: VehicleConfig) -> list[Finding]:
+    """Captures whose tolerance (path.csv ``tolerance_m``, else ``capture_tolerance_m``)
+    is below the vehicle's ``expected_hover_error_m``: a vehicle that hovers that well
+    will often miss them (fly-mission gives up on a capture beyond its tolerance)."""
+    expected = vehicle.expected_hover_error_m
+    tight = [(i, path.rows[i].tolerance_m if path.rows[i].tolerance_m is not None
+              else vehicle.capture_tolerance_m) for i in path.captures]
+    tight = [(i, t) for i, t in tight if t < expected]
+    if not tight:
+        return []
+    rows = ", ".join(str(i) for i, _ in tight[:_SHOWN_ROWS])
+    more = f" and {len(tight) - _SHOWN_ROWS} more" if len(tight) > _SHOWN_ROWS else ""
+    worst_row, worst = min(tight, key=lambda item: item[1])
+    return [Finding("warning", "tolerance", None,
+                    f"{len(tight)} of {len(path.captures)} captures allow less position error "
+                    f"than the vehicle's expected_hover_error_m {expected:.2f} m (rows {rows}"
+                    f"{more}; tightest {worst:.2f} m at row {worst_row}): expect them retaken "
+                    "or missing; plan with more margin or fly a steadier vehicle")]
+
+
 def _obstacle_index(path: MissionPath, obstacles: Any, limits: CheckLimits) -> Any:
     """A clearance index; a raw (n, 3) cloud is cropped to the path's surroundings."""
     if not isinstance(obstacles, np.ndarray):
@@ -310,6 +333,7 @@ def check_mission(path: MissionPath, vehicle: VehicleConfig, *,
         points = cloud_points if isinstance(cloud_points, np.ndarray) else None
         findings += _check_geofence(path, vehicle, flight_volume(planner, points))
         findings += _check_captures(path, vehicle)
+        findings += check_tolerances(path, vehicle)
         if all(_finite(r) for r in path.rows):
             findings += _check_duration(path, vehicle, limits)
         if cloud_points is not None:

@@ -234,7 +234,7 @@ class VehicleConfig:
                                      "gives no tolerance_m", lo=0, lo_open=True, hi=10,
                                      default=0.35)
     capture_latency_s: float = num("trigger to exposure: the speed times this is added to "
-                                   "the measured error", lo=0, hi=5, default=0.3)
+                                   "the measured error", lo=0, hi=5, default=0.15)
     expected_hover_error_m: float = num("typical position error of this vehicle in hover "
                                         "(PX4 SIH about 0.2 m); plans with less tolerance "
                                         "are warned about", lo=0, hi=10, default=0.2)
@@ -245,7 +245,7 @@ class VehicleConfig:
                                         default="none")
     max_cross_track_m: float = num("hold and report when the vehicle is farther than this "
                                    "off the planned segment (a share of the plan's "
-                                   "clearance)", lo=0, lo_open=True, hi=50, default=0.3)
+                                   "clearance)", lo=0, lo_open=True, hi=50, default=0.45)
     estimate_hysteresis_s: float = num("a position-estimate change counts once it has "
                                        "lasted this long", lo=0, hi=30, default=1.0)
 

@@ -58,7 +58,8 @@ def _main(argv: Sequence[str] | None) -> int:
     if not args.dt > 0:
         raise UserError(f"--dt must be positive, got {args.dt}")
     config = load_mission_config(args.config)
-    from planner.output import plan_document, write_plan
+    from mission.checks import check_tolerances
+    from planner.output import mission_path, plan_document, write_plan
     from planner.pipeline import plan_mission
     from planner.plot import plot_plan
     from planner.report import print_summary
@@ -86,6 +87,8 @@ def _main(argv: Sequence[str] | None) -> int:
                          None, plot)
     print_summary(document)
     print("wrote " + ", ".join(str(p) for p in written))
+    for finding in check_tolerances(mission_path(plan), config.vehicle):
+        print(f"{PROG}: warning: {finding.message}", file=sys.stderr)
     if not verification.passed:
         print(f"{PROG}: verification failed: {'; '.join(verification.failures[:5])}",
               file=sys.stderr)

@@ -28,17 +28,40 @@ PATH_CSV = "path.csv"
 PLAN_JSON = "plan.json"
 PLAN_PNG = "plan.png"
 PADDED_TXT = "path_padded.txt"
+MIN_TOLERANCE_M = 1e-3
+"""A capture tolerance is written no smaller than this (path.csv needs a positive one)."""
+
+
+def capture_tolerances_m(plan: Plan) -> np.ndarray:
+    """(k,) m per pose: how far the vehicle may be off before the photograph breaks the
+    plan, the smaller of the P7 margin (the cell still inside the image) and the
+    clearance it may spend (P1's margin plus the grid step it was proved with: the
+    vehicle stays ``clearance_m`` from every obstacle)."""
+    margins = plan.poses.poses.margins
+    return np.minimum(margins["P7"], margins["P1"] + plan.grid.step_m)
 
 
 def mission_path(plan: Plan) -> MissionPath:
-    """The flight path as path.csv rows: start, via-points, captures (with the hold),
-    back at the start."""
+    """The flight path as path.csv rows: start, via-points, captures (with the hold and
+    the tolerance), back at the start."""
     fp = plan.path
     hold = plan.config.vehicle.hold_s
+    tolerance = capture_tolerances_m(plan)
     rows = tuple(PathRow(float(p[0]), float(p[1]), float(p[2]), float(y),
-                         hold if c else 0.0, bool(c))
-                 for p, y, c in zip(fp.waypoints_m, fp.yaw_rad, fp.capture, strict=True))
+                         hold if c else 0.0, bool(c),
+                         _tolerance(tolerance, k) if c else None)
+                 for p, y, c, k in zip(fp.waypoints_m, fp.yaw_rad, fp.capture, fp.pose,
+                                       strict=True))
     return MissionPath(rows)
+
+
+def _tolerance(tolerance_m: np.ndarray, pose: int) -> float | None:
+    """Pose ``pose``'s tolerance (at least 1 mm: a pose with no margin to spend gets
+    none), or None (the vehicle's default) where the margins are not finite."""
+    if pose < 0 or pose >= len(tolerance_m):
+        return None
+    value = float(tolerance_m[pose])
+    return round(max(value, MIN_TOLERANCE_M), 4) if math.isfinite(value) else None
 
 
 def _num(x: float) -> float | None:

@@ -129,7 +129,8 @@ def plan_mission(points_m: np.ndarray, config: MissionConfig,
     times["grid"] = clock() - t
     t = clock()
     result = choose_poses(plane, cells, samples, grid, exact, config.camera, p,
-                          config.vehicle.settle_position_m, lattice)
+                          max(config.vehicle.settle_position_m,
+                              config.vehicle.expected_hover_error_m), lattice)
     times["poses"] = clock() - t
     t = clock()
     nodes = np.vstack([start[None], result.poses.position_m])

@@ -139,3 +139,32 @@ def test_read_any_picks_the_format(tmp_path: Path) -> None:
     assert read_padded(pad, 0.2, 1.0).captures == (1,)
     with pytest.raises(InputError, match="pad.txt: line 1: no header .* give --dt"):
         read_any(pad, None, 1.0)
+
+
+def test_optional_tolerance_column() -> None:
+    text = ("x,y,z,yaw,hold_s,capture,tolerance_m\n"
+            "12.0,9.5,1.5,0.0,0.0,0,\n12.0,5.0,4.0,-1.570796,1.0,1,0.1338\n")
+    path = parse_path_csv(text, "p.csv")
+    assert path.rows[0].tolerance_m is None
+    assert path.rows[1].tolerance_m == pytest.approx(0.1338)
+    assert format_path_csv(path) == ("x,y,z,yaw,hold_s,capture,tolerance_m\n"
+                                     "12.0000,9.5000,1.5000,0.000000,0.000,0,\n"
+                                     "12.0000,5.0000,4.0000,-1.570796,1.000,1,0.1338\n")
+    # no tolerance anywhere: the six-column file, as before
+    assert format_path_csv(parse_path_csv(GOOD, "p")).splitlines()[0] == HEADER.strip()
+
+
+@pytest.mark.parametrize(("row", "message"), [
+    ("12,5,4,0,1,1,-0.1", "p.csv: line 2, column 'tolerance_m': -0.1 is outside (0, 100] m"),
+    ("12,5,4,0,1,1,wide", "p.csv: line 2, column 'tolerance_m': not a number: 'wide'"),
+    ("12,5,4,0,1,1", "p.csv: line 2: expected 7 columns"),
+])
+def test_bad_tolerance_is_located(row: str, message: str) -> None:
+    with pytest.raises(InputError) as error:
+        parse_path_csv("x,y,z,yaw,hold_s,capture,tolerance_m\n" + row + "\n", "p.csv")
+    assert str(error.value).startswith(message)
+
+
+def test_unknown_extra_column_is_refused() -> None:
+    with pytest.raises(InputError, match="expected the header"):
+        parse_path_csv("x,y,z,yaw,hold_s,capture,speed\n1,2,3,0,0,0,1\n", "p.csv")
