@@ -1,0 +1,288 @@
+"""Measure what the real SITLs do, the behaviour sim-vehicle imitates (docs/simulator.md).
+
+    PYTHONPATH=$PWD python benchmarks/measure_sitl.py ardupilot px4
+
+For each autopilot: boot to armable, the stream rates it sends unasked, the camera
+parameters and the answers to the camera commands with and without a camera, then one
+flight with a plain pymavlink client (not the project's link/): take off to 2 m, hover
+30 s (estimate wander, true wander from the simulator's ground truth, the estimator's own
+accuracy fields), a 2 m step north (rise time, overshoot), a setpoint moving at 1 m/s for
+6 m (lag behind it), land. Prints one JSON object per autopilot. Needs ../shared/sitl.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pymavlink import mavutil  # noqa: E402
+
+from tests.integration.sitl import Sitl, running_sitl  # noqa: E402
+
+EARTH_RADIUS_M = 6_378_137.0
+MASK_POS_YAW = 2552
+TRUTH = {"ardupilot": 164, "px4": 115}  # SIMSTATE, HIL_STATE_QUATERNION (ground truth)
+CAMERA_PARAMS = {"ardupilot": ("CAM1_TYPE",), "px4": ("TRIG_MODE", "TRIG_INTERFACE")}
+
+
+class Probe:
+    """A plain GCS socket on the SITL's client port; times on the vehicle's clock."""
+
+    def __init__(self, sitl: Sitl) -> None:
+        self.sitl = sitl
+        self.m = mavutil.mavlink_connection(sitl.link, source_system=255, source_component=190,
+                                            dialect="ardupilotmega")
+        self.sysid = sitl.system_id
+        self.boot_ms = 0
+        self.log: list[tuple[float, object]] = []  # (vehicle s, message) of interest
+        self.setpoint: tuple[float, float, float] | None = None
+        self._next_hb = 0.0
+        self._next_sp = 0.0
+
+    def pump(self, wall_s: float) -> None:
+        """Receive for wall_s, sending GCS heartbeats and the current setpoint (20 Hz sim)."""
+        end = time.monotonic() + wall_s
+        while time.monotonic() < end:
+            now = time.monotonic()
+            if now >= self._next_hb:
+                self.m.mav.heartbeat_send(6, 8, 0, 0, 0)
+                self._next_hb = now + self.sitl.wall_s(1.0)
+            if self.setpoint is not None and now >= self._next_sp:
+                n, e, d = self.setpoint
+                self.m.mav.set_position_target_local_ned_send(
+                    self.boot_ms, self.sysid, 1, 1, MASK_POS_YAW, n, e, d, 0, 0, 0, 0, 0, 0,
+                    0.0, 0)
+                self._next_sp = now + self.sitl.wall_s(0.05)
+            msg = self.m.recv_match(blocking=True, timeout=0.01)
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            if hasattr(msg, "time_boot_ms") and msg.get_srcComponent() == 1:
+                self.boot_ms = max(self.boot_ms, int(msg.time_boot_ms))
+            self.log.append((self.boot_ms / 1000.0, msg))
+
+    def sim_wait(self, sim_s: float) -> None:
+        """Pump until the vehicle's clock advanced sim_s."""
+        end = self.boot_ms / 1000.0 + sim_s
+        while self.boot_ms / 1000.0 < end:
+            self.pump(0.05)
+
+    def command(self, command: int, *params: float, component: int = 1):
+        """COMMAND_LONG (unused params 0, never NaN) and its ack within 2 sim s, or None."""
+        p = [*params, *[0.0] * (7 - len(params))]
+        start = len(self.log)
+        self.m.mav.command_long_send(self.sysid, component, command, 0, *p)
+        end = self.boot_ms / 1000.0 + 2.0
+        while self.boot_ms / 1000.0 < end:
+            self.pump(0.05)
+            for _, msg in self.log[start:]:
+                if msg.get_type() == "COMMAND_ACK" and msg.command == command:
+                    return msg.result
+        return None
+
+    def interval(self, message_id: int, hz: float) -> None:
+        """SET_MESSAGE_INTERVAL."""
+        self.command(511, message_id, 1e6 / hz)
+
+    def param(self, name: str) -> float | None:
+        """PARAM_REQUEST_READ by name; the value as the autopilot encodes it."""
+        start = len(self.log)
+        self.m.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
+        self.pump(self.sitl.wall_s(2.0))
+        for _, msg in self.log[start:]:
+            if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
+                if msg.param_type <= 6 and self.sitl.autopilot == "px4":  # byte-wise int
+                    import struct
+                    return struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
+                return msg.param_value
+        return None
+
+    def since(self, t_s: float, kind: str) -> list[tuple[float, object]]:
+        """Logged messages of `kind` from compid 1 after vehicle time t_s."""
+        return [(t, m) for t, m in self.log if t >= t_s and m.get_type() == kind]
+
+
+def rates(probe: Probe, window_s: float) -> dict[str, float]:
+    """Messages per simulated second of each kind, unasked, over the last window_s."""
+    t_end = probe.boot_ms / 1000.0
+    counts: dict[str, int] = {}
+    for t, msg in probe.log:
+        if t >= t_end - window_s and msg.get_srcComponent() == 1:
+            counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+    return {k: round(v / window_s, 1) for k, v in sorted(counts.items())}
+
+
+def camera_answers(probe: Probe) -> dict[str, object]:
+    """Acks of the two camera commands and what confirms them within 3 sim s."""
+    out: dict[str, object] = {p: probe.param(p) for p in CAMERA_PARAMS[probe.sitl.autopilot]}
+    t0 = probe.boot_ms / 1000.0
+    out["IMAGE_START_CAPTURE"] = probe.command(2000, 0, 0, 1, 0)
+    out["DO_DIGICAM_CONTROL"] = probe.command(203, 0, 0, 0, 0, 1, 0, 0)
+    probe.sim_wait(3.0)
+    kinds = {m.get_type() for _, m in probe.log[-2000:] if _ >= t0}
+    out["confirmations"] = sorted(kinds & {"CAMERA_IMAGE_CAPTURED", "CAMERA_FEEDBACK"})
+    return out
+
+
+def local_xyz(probe: Probe, t0: float, t1: float) -> list[tuple[float, float, float, float]]:
+    """(t, n, e, d) of LOCAL_POSITION_NED in [t0, t1]."""
+    return [(t, m.x, m.y, m.z) for t, m in probe.since(t0, "LOCAL_POSITION_NED") if t <= t1]
+
+
+def truth_xyz(probe: Probe, t0: float, t1: float) -> list[tuple[float, float, float]]:
+    """(t, n, e) of the simulator's ground truth in [t0, t1], metres from its first sample."""
+    kind = "SIMSTATE" if probe.sitl.autopilot == "ardupilot" else "HIL_STATE_QUATERNION"
+    rows = [(t, m) for t, m in probe.since(t0, kind) if t <= t1]
+    if not rows:
+        return []
+    lat0 = rows[0][1].lat / 1e7
+    lon0 = (rows[0][1].lng if kind == "SIMSTATE" else rows[0][1].lon) / 1e7
+    out = []
+    for t, m in rows:
+        lon = (m.lng if kind == "SIMSTATE" else m.lon) / 1e7
+        out.append((t, math.radians(m.lat / 1e7 - lat0) * EARTH_RADIUS_M,
+                    math.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+    return out
+
+
+def hover_stats(probe: Probe, t0: float, t1: float, target: tuple[float, float, float]
+                ) -> dict[str, float]:
+    """Estimate wander about the target, true wander, estimate-minus-truth spread."""
+    est = local_xyz(probe, t0, t1)
+    out = {f"est_std_{a}_m": round(statistics.pstdev([r[i] for r in est]), 3)
+           for i, a in ((1, "n"), (2, "e"), (3, "d"))}
+    out["est_max_err_h_m"] = round(max(math.hypot(r[1] - target[0], r[2] - target[1])
+                                       for r in est), 3)
+    speeds = [math.sqrt(m.vx ** 2 + m.vy ** 2 + m.vz ** 2)
+              for t, m in probe.since(t0, "LOCAL_POSITION_NED") if t <= t1]
+    out["est_speed_median_m_s"] = round(statistics.median(speeds), 3)
+    out["est_speed_max_m_s"] = round(max(speeds), 3)
+    truth = truth_xyz(probe, t0, t1)
+    if truth:
+        out["true_std_n_m"] = round(statistics.pstdev([r[1] for r in truth]), 3)
+        out["true_std_e_m"] = round(statistics.pstdev([r[2] for r in truth]), 3)
+        diffs = []
+        tn0, te0 = statistics.mean(r[1] for r in truth), statistics.mean(r[2] for r in truth)
+        en0, ee0 = statistics.mean(r[1] for r in est), statistics.mean(r[2] for r in est)
+        for t, n, e in truth:
+            near = min(est, key=lambda r, t=t: abs(r[0] - t))
+            diffs.append(math.hypot((near[1] - en0) - (n - tn0), (near[2] - ee0) - (e - te0)))
+        out["est_minus_true_rms_h_m"] = round(math.sqrt(statistics.mean(d * d for d in diffs)), 3)
+    acc = accuracy_fields(probe, t0, t1)
+    out.update(acc)
+    return out
+
+
+def accuracy_fields(probe: Probe, t0: float, t1: float) -> dict[str, float]:
+    """The estimator's own accuracy reports during hover (medians)."""
+    out: dict[str, float] = {}
+    ekf = probe.since(t0, "EKF_STATUS_REPORT")
+    if ekf:
+        out["ekf_pos_horiz_variance_median"] = round(
+            statistics.median(m.pos_horiz_variance for _, m in ekf), 4)
+    est = probe.since(t0, "ESTIMATOR_STATUS")
+    if est:
+        out["px4_pos_horiz_accuracy_median_m"] = round(
+            statistics.median(m.pos_horiz_accuracy for _, m in est), 3)
+        out["px4_pos_vert_accuracy_median_m"] = round(
+            statistics.median(m.pos_vert_accuracy for _, m in est), 3)
+    gps = probe.since(t0, "GPS_RAW_INT")
+    if gps:
+        out["gps_h_acc_median_m"] = round(statistics.median(m.h_acc for _, m in gps) / 1000, 3)
+        out["gps_eph_median"] = statistics.median(m.eph for _, m in gps)
+    return out
+
+
+def step_stats(probe: Probe, t0: float, t1: float, start_n: float, step_m: float
+               ) -> dict[str, float]:
+    """Rise time (10-90 %), overshoot, settle time (within 0.1 m) of a north step."""
+    est = local_xyz(probe, t0, t1)
+    frac = [(t - t0, (n - start_n) / step_m) for t, n, _, _ in est]
+    t10 = next(t for t, f in frac if f >= 0.1)
+    t90 = next(t for t, f in frac if f >= 0.9)
+    peak = max(f for _, f in frac)
+    settle = max((t for t, f in frac if abs(f - 1) * abs(step_m) > 0.1), default=0.0)
+    return {"rise_10_90_s": round(t90 - t10, 2), "overshoot_pct": round(100 * (peak - 1), 1),
+            "settle_0.1m_s": round(settle, 2)}
+
+
+def ramp_stats(probe: Probe, t0: float, t1: float, start_n: float, speed: float
+               ) -> dict[str, float]:
+    """Steady lag of the estimate behind a setpoint moving north at `speed`."""
+    est = local_xyz(probe, t0, t1)
+    lags = [start_n + speed * (t - t0) - n for t, n, _, _ in est if t - t0 > 3.0]
+    return {"lag_m_median": round(statistics.median(lags), 3),
+            "lag_s": round(statistics.median(lags) / speed, 2)}
+
+
+def fly(probe: Probe) -> dict[str, object]:
+    """Take off, hover, step, ramp, land; the numbers of each phase."""
+    ap = probe.sitl.autopilot
+    for message_id, hz in ((32, 10), (193, 2), (230, 2), (24, 2), (TRUTH[ap], 10)):
+        probe.interval(message_id, hz)
+    probe.sim_wait(1.0)
+    pos = probe.since(0, "LOCAL_POSITION_NED")[-1][1]
+    n0, e0, d_ground = pos.x, pos.y, pos.z
+    hover = (n0, e0, d_ground - 2.0)
+    if ap == "ardupilot":
+        probe.command(176, 1, 4)  # GUIDED
+        probe.command(400, 1)
+        probe.command(22, 0, 0, 0, 0, 0, 0, 2.0)
+        probe.sim_wait(8.0)
+        probe.setpoint = hover
+    else:
+        probe.setpoint = hover
+        probe.sim_wait(1.0)
+        probe.command(176, 1, 6)  # OFFBOARD
+        probe.command(400, 1)
+    probe.sim_wait(12.0)
+    t_hover = probe.boot_ms / 1000.0
+    probe.sim_wait(30.0)
+    result: dict[str, object] = {"hover": hover_stats(probe, t_hover, t_hover + 30.0, hover)}
+    step_t = probe.boot_ms / 1000.0
+    probe.setpoint = (n0 + 2.0, e0, hover[2])
+    probe.sim_wait(10.0)
+    result["step_2m"] = step_stats(probe, step_t, step_t + 10.0, n0, 2.0)
+    ramp_t = probe.boot_ms / 1000.0
+    start = n0 + 2.0
+    while probe.boot_ms / 1000.0 < ramp_t + 6.0:
+        probe.setpoint = (start + 1.0 * (probe.boot_ms / 1000.0 - ramp_t), e0, hover[2])
+        probe.pump(probe.sitl.wall_s(0.05))
+    result["ramp_1m_s"] = ramp_stats(probe, ramp_t, ramp_t + 6.0, start, 1.0)
+    probe.setpoint = None
+    probe.command(21)
+    probe.sim_wait(15.0)
+    return result
+
+
+def measure(autopilot: str, slot: int) -> dict[str, object]:
+    """All measurements of one autopilot (camera on), plus the no-camera answers."""
+    out: dict[str, object] = {"autopilot": autopilot}
+    t = time.monotonic()
+    with running_sitl(autopilot, slot, camera=False) as sitl:
+        probe = Probe(sitl)
+        probe.pump(0.5)
+        out["no_camera"] = camera_answers(probe)
+        probe.m.close()
+    with running_sitl(autopilot, slot + 1) as sitl:
+        out["ready_wall_s"] = round(time.monotonic() - t, 1)
+        probe = Probe(sitl)
+        probe.pump(sitl.wall_s(6.0))
+        out["unasked_rates_hz"] = rates(probe, 5.0)
+        out["camera"] = camera_answers(probe)
+        wall0, sim0 = time.monotonic(), probe.boot_ms
+        out.update(fly(probe))
+        out["real_time_factor"] = round((probe.boot_ms - sim0) / 1000
+                                        / (time.monotonic() - wall0), 1)
+        probe.m.close()
+    return out
+
+
+if __name__ == "__main__":
+    for i, name in enumerate(sys.argv[1:] or ["ardupilot", "px4"]):
+        print(json.dumps(measure(name, 2 * i)), flush=True)
