@@ -6,6 +6,12 @@ IMAGE_START_CAPTURE and broadcasts CAMERA_IMAGE_CAPTURED. ArduPilot flavour: the
 CAMERA_FEEDBACK (notes sections 3 and 9). A repeated sequence number takes no second photo:
 it re-sends the confirmation of the photo already taken, so a client whose confirmation was
 lost can retry safely.
+
+With no camera (``--no-camera``) each flavour answers as its real SITL does with factory
+parameters (docs/simulator.md): PX4 has no camera component and TRIG_MODE 0, so
+IMAGE_START_CAPTURE to the autopilot is UNSUPPORTED and DO_DIGICAM_CONTROL gets no ack at
+all; ArduPilot (CAM1_TYPE 0) acks IMAGE_START_CAPTURE FAILED and DO_DIGICAM_CONTROL
+ACCEPTED, and no photograph is ever taken or confirmed.
 """
 
 from __future__ import annotations
@@ -52,8 +58,9 @@ class Camera:
 
     def __init__(self, flavour: str, mav: M.MAVLink, now_s: Callable[[], float], home: Home,
                  pose: PoseFn, rng: np.random.Generator, fail_probability: float,
-                 event: Callable[..., None]) -> None:
+                 event: Callable[..., None], present: bool = True) -> None:
         self.flavour = flavour
+        self.present = present
         self.mav = mav
         self.now_s = now_s
         self.home = home
@@ -72,13 +79,22 @@ class Camera:
 
     def update(self, now_s: float) -> None:
         """PX4 flavour: the camera component's own 1 Hz heartbeat."""
-        if self.flavour == "px4" and now_s >= self.next_heartbeat_s:
+        if self.flavour == "px4" and self.present and now_s >= self.next_heartbeat_s:
             self.mav.heartbeat_send(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                     M.MAV_STATE_ACTIVE)
             self.next_heartbeat_s = max(self.next_heartbeat_s + 1.0, now_s)
 
+    def unanswered(self, command: int, target_component: int) -> bool:
+        """A command the real autopilot without a camera never acks (PX4: DIGICAM, and
+        anything sent to the camera component that does not exist)."""
+        if self.present or self.flavour != "px4":
+            return False
+        return command == M.MAV_CMD_DO_DIGICAM_CONTROL or target_component == CAMERA_COMPID
+
     def handles(self, command: int) -> bool:
         """Commands this camera answers."""
+        if self.flavour == "px4" and not self.present:
+            return False
         if self.flavour == "px4":
             return command in (M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_IMAGE_STOP_CAPTURE,
                                M.MAV_CMD_REQUEST_CAMERA_INFORMATION,
@@ -90,6 +106,9 @@ class Camera:
     def command(self, command: int, params: Sequence[float]) -> tuple[int, Callable[[], None]]:
         """(MAV_RESULT, what to send after the ack)."""
         nothing: Callable[[], None] = lambda: None  # noqa: E731
+        if not self.present:  # ArduPilot with CAM1_TYPE 0: no backend to trigger
+            failed = command == M.MAV_CMD_IMAGE_START_CAPTURE
+            return (M.MAV_RESULT_FAILED if failed else M.MAV_RESULT_ACCEPTED), nothing
         if command == M.MAV_CMD_IMAGE_START_CAPTURE:
             camera_id = params[0] if math.isfinite(params[0]) else 0.0
             own_ids = (0, CAMERA_COMPID) if self.flavour == "px4" else (0, 1)
@@ -118,7 +137,7 @@ class Camera:
 
     def request_message(self, msg_id: int, index: float) -> Callable[[], None] | None:
         """REQUEST_MESSAGE for camera messages; None if not ours."""
-        if self.flavour != "px4":
+        if self.flavour != "px4" or not self.present:
             return None
         if msg_id == M.MAVLINK_MSG_ID_CAMERA_INFORMATION:
             return self.camera_information

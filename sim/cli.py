@@ -63,6 +63,28 @@ def _speedup(text: str) -> float:
     return value
 
 
+def _response(text: str) -> tuple[float, float]:
+    wn, sep, zeta = text.partition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected WN:ZETA (rad/s : damping ratio)")
+    value = (_non_negative(wn), _non_negative(zeta))
+    if not (0.1 <= value[0] <= 20.0 and 0.1 <= value[1] <= 2.0):
+        raise argparse.ArgumentTypeError(f"{text!r}: WN must be within 0.1..20, ZETA 0.1..2")
+    return value
+
+
+REAL_HOVER: dict[str, dict[str, object]] = {
+    "px4": {"hover_wander": 0.3, "estimate_error": 0.2, "position_noise": 0.02,
+            "response": (1.2, 0.45), "gps_early": 0.0, "estimate_delay": None},
+    "ardupilot": {"hover_wander": 0.005, "estimate_error": 0.005, "position_noise": 0.002,
+                  "response": (2.0, 0.55), "gps_early": 31.0, "estimate_delay": 41.0},
+}
+"""--like-real: what the real SITLs showed (docs/simulator.md, "real autopilots vs the
+stub"). PX4 SIH: hover wander 0.14-0.43 m, estimate 0.29 m rms off the truth, step
+overshoot 12 %, ramp lag 1.4 s. ArduPilot SITL: a few mm in hover, overshoot 5 %, ramp lag
+1.2 s, SYS_STATUS GPS healthy 31 s before the EKF has a position, armable 41 s after boot."""
+
+
 def _window(text: str) -> Window:
     start, sep, duration = text.partition(":")
     if not sep:
@@ -93,9 +115,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write JSONL of the true pose, mode, armed state and captures")
     g.add_argument("--state-log-rate", type=_non_negative, default=10.0, metavar="HZ",
                    help="state records per simulated second (default %(default)s)")
-    g.add_argument("--position-noise", type=_non_negative, default=0.0, metavar="M",
-                   help="standard deviation of the reported position (default 0)")
-    g.add_argument("--estimate-delay", type=_non_negative, default=5.0, metavar="S",
+    g.add_argument("--position-noise", type=_non_negative, metavar="M",
+                   help="white noise on every reported position, std (default 0)")
+    r = p.add_argument_group("imitating the real autopilots (docs/simulator.md)")
+    r.add_argument("--like-real", action="store_true",
+                   help="hover wander, estimate error, controller response and boot-time "
+                        "estimate disagreement as measured on the flavour's real SITL; the "
+                        "flags below override single values")
+    r.add_argument("--hover-wander", type=_non_negative, metavar="M",
+                   help="the vehicle wanders in hover and its estimate sees it: std per "
+                        "horizontal axis (default 0)")
+    r.add_argument("--estimate-error", type=_non_negative, metavar="M",
+                   help="the estimate is wrong by a slowly varying error the vehicle flies: "
+                        "std per horizontal axis (default 0)")
+    r.add_argument("--response", type=_response, metavar="WN:ZETA",
+                   help="second-order position-controller response, natural frequency "
+                        "(rad/s) and damping (default: a 0.15 s first-order lag)")
+    r.add_argument("--gps-early", type=_non_negative, metavar="S",
+                   help="ArduPilot: SYS_STATUS calls GPS healthy S s before EKF_STATUS_REPORT "
+                        "has a position (default 0)")
+    r.add_argument("--no-camera", action="store_true",
+                   help="factory parameters, no camera: answer camera commands as the real "
+                        "autopilot then does (PX4 TRIG_MODE 0, ArduPilot CAM1_TYPE 0)")
+    g.add_argument("--estimate-delay", type=_non_negative, metavar="S",
                    help="position estimate (and arming) ready this long after boot "
                         "(default %(default)s)")
     g.add_argument("--failsafe-land-after", type=_non_negative, default=10.0, metavar="S",
@@ -136,6 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for --help speed)
+    from sim.estimate import HoverModel
     from sim.vehicle import SimOptions
 
     link = parse_link(args.link)
@@ -145,10 +188,22 @@ def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for -
     if args.require_signing and args.signing_key is None:
         raise UsageError("--require-signing needs --signing-key FILE")
     key = read_key(args.signing_key) if args.signing_key is not None else None
+    real = REAL_HOVER[args.autopilot] if args.like_real else {}
+
+    def pick(name: str, default: object) -> object:
+        given = getattr(args, name)
+        if given is not None:
+            return given
+        preset = real.get(name)
+        return default if preset is None else preset
+
+    hover = HoverModel(pick("hover_wander", 0.0), pick("estimate_error", 0.0),
+                       pick("position_noise", 0.0))
     return SimOptions(
         link=link, flavour=args.autopilot, speedup=args.speedup, seed=args.seed, limits=limits,
         home=home, state_log=args.state_log, state_log_rate_hz=args.state_log_rate,
-        position_noise_m=args.position_noise, estimate_ready_s=args.estimate_delay,
+        hover=hover, response=pick("response", None), camera=not args.no_camera,
+        gps_early_s=pick("gps_early", 0.0), estimate_ready_s=pick("estimate_delay", 5.0),
         failsafe_land_after_s=args.failsafe_land_after, nan_policy=args.ardupilot_nan,
         duration_s=args.duration,
         link_faults=LinkFaults(args.loss, args.latency / 1000.0, args.jitter / 1000.0,

@@ -103,6 +103,10 @@ class CommandHandler:
         if cmd.target_component not in (0, 1) and not (
                 cmd.target_component == CAMERA_COMPID and self.ap.flavour == "px4"):
             return  # not one of our components
+        if self.camera.unanswered(cmd.command, cmd.target_component):
+            self._event("command_unanswered", command=cmd.command,
+                        target_component=cmd.target_component)
+            return
         to_camera = (self.ap.flavour == "px4" and self.camera.handles(cmd.command)
                      and cmd.target_component in (0, CAMERA_COMPID))
         to_camera = to_camera or cmd.target_component == CAMERA_COMPID

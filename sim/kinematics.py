@@ -70,7 +70,15 @@ class Multicopter:
         self.motors_on = False
         self.target: Target | None = None
         self._tracked = np.zeros(3)
+        self._tracked_v = np.zeros(3)
         self.distance_m = 0.0
+        self.goal_offset = np.zeros(3)
+        """Shift of the goal the controller really flies to (sim/estimate.py: wander and
+        estimate error); the caller updates it."""
+        self.response: tuple[float, float] | None = None
+        """(natural frequency rad/s, damping ratio): the setpoint reaches the controller
+        through this second-order filter, as the real autopilots' position controllers
+        respond (overshoot, ramp lag 2 zeta / wn); None: the 0.15 s first-order lag."""
 
     def pose(self) -> Pose:
         """The true state now."""
@@ -82,6 +90,7 @@ class Multicopter:
         """Track a new target; the lag filter restarts at the vehicle for holds and landings."""
         if restart_lag or (self.target is None and target is not None):
             self._tracked = self.pos.copy()
+            self._tracked_v = self.vel.copy()
         self.target = target
 
     def step(self, dt_s: float) -> None:
@@ -107,11 +116,10 @@ class Multicopter:
             desired_v = np.zeros(3)
             desired_yaw = None
         else:
-            goal = np.array([target.north_m, target.east_m, target.down_m])
+            goal = np.array([target.north_m, target.east_m, target.down_m]) + self.goal_offset
             if target.land:
                 goal[2] = 1.0  # below the ground: keep descending until contact
-            alpha = min(1.0, h / SETPOINT_LAG_S)
-            self._tracked += alpha * (goal - self._tracked)
+            self._filter(goal, h)
             err = self._tracked - self.pos
             desired_v = np.zeros(3)
             err_h = float(math.hypot(err[0], err[1]))
@@ -147,6 +155,15 @@ class Multicopter:
             self.yaw_rad = wrap_pi(self.yaw_rad + rate * h)
         else:
             self.yaw_rate_rad_s = 0.0
+
+    def _filter(self, goal: np.ndarray, h: float) -> None:
+        if self.response is None:
+            self._tracked += min(1.0, h / SETPOINT_LAG_S) * (goal - self._tracked)
+            return
+        wn, zeta = self.response
+        accel = wn * wn * (goal - self._tracked) - 2.0 * zeta * wn * self._tracked_v
+        self._tracked_v += accel * h  # semi-implicit Euler: stable for wn * h << 1
+        self._tracked += self._tracked_v * h
 
     def _integrate(self, h: float) -> None:
         step = self.vel * h

@@ -48,10 +48,15 @@ def _px4_defaults(limits: VehicleLimits) -> list[tuple[str, float, int]]:
         ("MPC_ACC_HOR", limits.max_accel_m_s2, REAL32),
         ("MPC_YAWRAUTO_MAX", math.degrees(limits.max_yaw_rate_rad_s), REAL32),
         ("MPC_LAND_SPEED", 0.5, REAL32),
+        # The real SITL's camera trigger: off at factory (TRIG_MODE 0, TRIG_INTERFACE 3 =
+        # MAVLink). The simulated camera is a MAVLink camera component instead, so the
+        # trigger stays off with or without it (a client checks for the component).
+        ("TRIG_MODE", 0, INT32),
+        ("TRIG_INTERFACE", 3, INT32),
     ]
 
 
-def _ardupilot_defaults(limits: VehicleLimits) -> list[tuple[str, float, int]]:
+def _ardupilot_defaults(limits: VehicleLimits, camera: bool) -> list[tuple[str, float, int]]:
     return [
         ("SYSID_THISMAV", 1, INT32),
         ("SYSID_MYGCS", 255, INT32),
@@ -64,7 +69,7 @@ def _ardupilot_defaults(limits: VehicleLimits) -> list[tuple[str, float, int]]:
         ("PILOT_TKOFF_ALT", 0.0, REAL32),
         ("RTL_ALT", 1500, INT32),
         ("LAND_SPEED", 50, INT32),
-        ("CAM1_TYPE", 1, INT32),
+        ("CAM1_TYPE", 1 if camera else 0, INT32),  # 1 servo/relay; 0 none (factory)
         ("WPNAV_SPEED", round(limits.max_speed_h_m_s * 100.0), REAL32),
         ("WPNAV_SPEED_UP", round(limits.max_speed_v_m_s * 100.0), REAL32),
         ("WPNAV_SPEED_DN", round(limits.max_speed_v_m_s * 100.0), REAL32),
@@ -76,9 +81,9 @@ def _ardupilot_defaults(limits: VehicleLimits) -> list[tuple[str, float, int]]:
 class ParamStore:
     """Ordered name -> value store; order gives param_index."""
 
-    def __init__(self, flavour: str, limits: VehicleLimits) -> None:
+    def __init__(self, flavour: str, limits: VehicleLimits, camera: bool = True) -> None:
         self.bytewise = flavour == "px4"
-        rows = _px4_defaults(limits) if self.bytewise else _ardupilot_defaults(limits)
+        rows = _px4_defaults(limits) if self.bytewise else _ardupilot_defaults(limits, camera)
         self._names = [name for name, _, _ in rows]
         self._values = {name: (float(value), ptype) for name, value, ptype in rows}
 

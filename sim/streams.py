@@ -24,6 +24,7 @@ PX4_DEFAULT_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,  # real PX4 SIH: 1 Hz unasked
 }
 ARDUPILOT_DEFAULT_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -31,11 +32,12 @@ ARDUPILOT_DEFAULT_HZ: dict[int, float] = {
 }
 ARDUPILOT_REQUESTED_HZ: dict[int, float] = {
     msg_id: hz for msg_id, hz in PX4_DEFAULT_HZ.items() if msg_id not in ARDUPILOT_DEFAULT_HZ
-}
+} | {M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 2.0}
 """Rate a message gets when SET_MESSAGE_INTERVAL asks for the default (interval 0)."""
 
 DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
-    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT),
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
+                                        M.MAVLINK_MSG_ID_EKF_STATUS_REPORT),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                  M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),

@@ -15,6 +15,7 @@ import numpy as np
 from sim.autopilot import Autopilot
 from sim.clock import SimClock
 from sim.config import Home
+from sim.estimate import HoverWander
 from sim.kinematics import Battery, Multicopter
 from sim.wire import mavlink
 
@@ -25,6 +26,13 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
            | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_BATTERY)
 PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+EKF_FLAGS_OK = 0x33F
+"""EKF_STATUS_REPORT / ESTIMATOR_STATUS flags of the real ArduPilot SITL once it uses GPS:
+attitude, velocities, relative and absolute position, predicted positions."""
+EKF_FLAGS_NO_POSITION = 0xA7
+"""Its flags before: attitude, velocities, vertical position, constant-position mode."""
+ACCURACY_FLOOR_M = 0.05
+VERTICAL_ACCURACY_SHARE = 0.25
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,19 +64,24 @@ class Telemetry:
 
     def __init__(self, mav: mavlink.MAVLink, clock: SimClock, autopilot: Autopilot,
                  vehicle: Multicopter, battery: Battery, home: Home,
-                 rng: np.random.Generator, position_noise_m: float) -> None:
+                 hover: HoverWander, gps_early_s: float = 0.0) -> None:
         self.mav = mav
         self.clock = clock
         self.ap = autopilot
         self.vehicle = vehicle
         self.battery = battery
         self.home = home
-        self.rng = rng
-        self.noise_m = position_noise_m
+        self.hover = hover
+        self.gps_early_s = gps_early_s
+        """ArduPilot at boot: SYS_STATUS calls GPS healthy this long before EKF_STATUS_REPORT
+        has an absolute position (the real SITL: about 31 s)."""
 
     def emitters(self) -> dict[int, object]:
         """msg id -> zero-argument sender (for the scheduler and REQUEST_MESSAGE)."""
-        return {
+        own = ({M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status}
+               if self.ap.flavour == "px4"
+               else {M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report})
+        return own | {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
             M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
@@ -83,12 +96,42 @@ class Telemetry:
         }
 
     def estimated_position(self) -> tuple[float, float, float]:
-        """True position plus the configured noise (metres, NED)."""
+        """True position plus the estimate's error (metres, NED; sim/estimate.py)."""
         p = self.vehicle.pos
-        if self.noise_m > 0:
-            n = self.rng.normal(0.0, self.noise_m, 3)
+        if self.hover.active:
+            n = self.hover.estimate_error(self.clock.now_s())
             return float(p[0] + n[0]), float(p[1] + n[1]), min(float(p[2] + n[2]), 0.0)
         return float(p[0]), float(p[1]), float(p[2])
+
+    def estimated_velocity(self) -> np.ndarray:
+        """(3,) true velocity plus the estimate's velocity error (m/s, NED)."""
+        if self.hover.active:
+            return self.vehicle.vel + self.hover.velocity_error(self.clock.now_s())
+        return self.vehicle.vel
+
+    def gps_healthy(self) -> bool:
+        """SYS_STATUS's GPS bit: the estimate's validity, or earlier by gps_early_s."""
+        if self.ap.estimate_ok():
+            return True
+        t = self.clock.now_s()
+        return (self.gps_early_s > 0 and t >= self.ap.timing.estimate_ready_s - self.gps_early_s
+                and not any(w.contains(t) for w in self.ap.timing.gps_glitches))
+
+    def estimator_status(self) -> None:
+        """PX4's ESTIMATOR_STATUS: position flags and the estimator's own accuracy (m)."""
+        ok = self.ap.estimate_ok()
+        flags = EKF_FLAGS_OK if ok else EKF_FLAGS_NO_POSITION
+        acc = max(self.hover.model.accuracy_m, ACCURACY_FLOOR_M)
+        self.mav.estimator_status_send(int(self.clock.now_s() * 1e6), flags, 0.1, 0.1, 0.1,
+                                       0.1, 0.1, 0.1, acc if ok else 999.0,
+                                       acc * VERTICAL_ACCURACY_SHARE if ok else 999.0)
+
+    def ekf_status_report(self) -> None:
+        """ArduPilot's EKF_STATUS_REPORT: absolute position only once the estimate is ok."""
+        ok = self.ap.estimate_ok()
+        variance = min(1.0, (max(self.hover.model.accuracy_m, ACCURACY_FLOOR_M) / 1.0) ** 2)
+        self.mav.ekf_status_report_send(EKF_FLAGS_OK if ok else EKF_FLAGS_NO_POSITION,
+                                        0.01, 0.01, variance if ok else 1.0, 0.01, 0.01)
 
     def heartbeat(self) -> None:
         """1 Hz from compid 1: type quadrotor, the flavour's autopilot id and custom mode."""
@@ -99,7 +142,7 @@ class Telemetry:
     def sys_status(self) -> None:
         """Sensor health (GPS bit follows the estimate) and the battery fallback."""
         ok = self.ap.estimate_ok()
-        health = SENSORS if ok else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
+        health = SENSORS if self.gps_healthy() else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
         health |= M.MAV_SYS_STATUS_GEOFENCE  # healthy = not breached (MAVProxy reads this)
         if ok and not self.ap.armed:
             health |= PREARM
@@ -122,7 +165,7 @@ class Telemetry:
         if not self.ap.estimate_ok():
             return
         n, e, d = self.estimated_position()
-        v = self.vehicle.vel
+        v = self.estimated_velocity()
         self.mav.local_position_ned_send(self.clock.time_boot_ms(), n, e, d,
                                          float(v[0]), float(v[1]), float(v[2]))
 
@@ -132,7 +175,7 @@ class Telemetry:
             return
         n, e, d = self.estimated_position()
         g = ned_to_global(self.home, n, e, d)
-        v = self.vehicle.vel
+        v = self.estimated_velocity()
         hdg = int(round(math.degrees(self.vehicle.yaw_rad) % 360.0 * 100)) % 36000
         self.mav.global_position_int_send(self.clock.time_boot_ms(), g.lat_e7, g.lon_e7,
                                           g.alt_msl_mm, g.rel_alt_mm, int(v[0] * 100),

@@ -18,6 +18,7 @@ from sim.camera import Camera
 from sim.clock import SimClock
 from sim.commands import CommandHandler, RejectFaults, command_from_message, is_for_us
 from sim.config import Home, VehicleLimits
+from sim.estimate import HoverModel, HoverWander
 from sim.kinematics import Battery, BatteryModel, Multicopter
 from sim.params import ParamStore
 from sim.signing import SignatureChecker, refresh_outgoing, setup_outgoing, split_frames
@@ -47,7 +48,10 @@ class SimOptions:
     home: Home = field(default_factory=Home)
     state_log: Path | None = None
     state_log_rate_hz: float = 10.0
-    position_noise_m: float = 0.0
+    hover: HoverModel = field(default_factory=HoverModel)
+    response: tuple[float, float] | None = None
+    camera: bool = True
+    gps_early_s: float = 0.0
     estimate_ready_s: float = 5.0
     failsafe_land_after_s: float = 10.0
     nan_policy: str = "reject"
@@ -69,10 +73,12 @@ class Simulator:
         self.clock = SimClock(opts.speedup)
         seeds = np.random.SeedSequence(opts.seed).spawn(5)
         rng_noise, rng_link, rng_camera, rng_cmd, _ = (np.random.default_rng(s) for s in seeds)
+        self.hover = HoverWander(opts.hover, rng_noise)
         self.log = StateLog(opts.state_log)
         self.transport = UdpTransport(opts.link, opts.link_faults, rng_link, self.clock.now_s)
         self.mav = new_mav(self.transport, AUTOPILOT_COMPID)
-        self.mav_cam = new_mav(self.transport, CAMERA_COMPID) if opts.flavour == "px4" else None
+        self.mav_cam = (new_mav(self.transport, CAMERA_COMPID)
+                        if opts.flavour == "px4" and opts.camera else None)
         self.parser = new_parser()
         self.checker = SignatureChecker(opts.signing_key, opts.require_signing)
         if opts.signing_key is not None:
@@ -80,9 +86,10 @@ class Simulator:
             if self.mav_cam is not None:
                 setup_outgoing(self.mav_cam, opts.signing_key, 0)
         self.vehicle = Multicopter(opts.limits)
+        self.vehicle.response = opts.response
         sag = 4.0 if opts.battery_sag else 1.0
         self.battery = Battery(BatteryModel(sag_factor=sag))
-        self.params = ParamStore(opts.flavour, opts.limits)
+        self.params = ParamStore(opts.flavour, opts.limits, opts.camera)
         timing = AutopilotTiming(opts.estimate_ready_s, opts.failsafe_land_after_s,
                                  opts.gps_glitches,
                                  min_link_loss_s=opts.speedup * HOST_STALL_WALL_S)
@@ -91,12 +98,13 @@ class Simulator:
         if opts.flavour == "px4":
             self.ap.set_home_alt(opts.home.alt_m)  # type: ignore[attr-defined]
         self.telemetry = Telemetry(self.mav, self.clock, self.ap, self.vehicle, self.battery,
-                                   opts.home, rng_noise, opts.position_noise_m)
+                                   opts.home, self.hover,
+                                   opts.gps_early_s if opts.flavour == "ardupilot" else 0.0)
         self.emitters = self.telemetry.emitters()
         self.streams = StreamScheduler(opts.flavour, self.emitters)
         self.camera = Camera(opts.flavour, self.mav_cam or self.mav, self.clock.now_s,
                              opts.home, self._camera_pose, rng_camera, opts.camera_fail,
-                             self.event)
+                             self.event, present=opts.camera)
         self.commands = CommandHandler(self.ap, self.camera, self.streams, self.emitters,
                                        self.mav, self.mav_cam, rng_cmd,
                                        RejectFaults(opts.reject_commands), opts.nan_policy,
@@ -233,6 +241,8 @@ class Simulator:
         if dt <= 0:
             return
         self._last_t_s = now_s
+        if self.hover.active:
+            self.vehicle.goal_offset = self.hover.goal_offset(now_s)
         self.vehicle.step(dt)
         speed = float(math.sqrt(float(self.vehicle.vel @ self.vehicle.vel)))
         self.battery.step(dt, self.ap.armed, speed)
@@ -247,7 +257,11 @@ class Simulator:
                        camera_compid=CAMERA_COMPID if o.flavour == "px4" else AUTOPILOT_COMPID,
                        home_lat_deg=o.home.lat_deg, home_lon_deg=o.home.lon_deg,
                        home_alt_m=o.home.alt_m, signing=o.signing_key is not None,
-                       require_signing=o.require_signing)
+                       require_signing=o.require_signing, camera=o.camera,
+                       hover_wander_m=o.hover.wander_m, estimate_error_m=o.hover.error_m,
+                       position_noise_m=o.hover.noise_m,
+                       response=list(o.response) if o.response else None,
+                       gps_early_s=o.gps_early_s)
         state_period = 1.0 / o.state_log_rate_hz if o.state_log_rate_hz > 0 else math.inf
         try:
             while not self._stop:
@@ -271,7 +285,7 @@ class Simulator:
                     self._next_state_s = max(self._next_state_s + state_period, now)
                 wake = min(self.streams.next_due(), self.transport.next_due(),
                            now + MAX_STEP_S, self._next_state_s if self.log.enabled else math.inf)
-                if o.flavour == "px4":
+                if o.flavour == "px4" and o.camera:
                     wake = min(wake, self.camera.next_heartbeat_s)
                 self.transport.wait(self.clock.wall_delay_s(wake))
         finally:

@@ -18,9 +18,11 @@ unless a name says ``sim``.
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import signal
+import struct
 import subprocess
 import tempfile
 import time
@@ -202,6 +204,48 @@ def _watch_until_ready(conn, sitl: Sitl, timeout_s: float) -> float:
                        f" {timeout_s:g} s")
 
 
+def set_param(sitl: Sitl, name: str, value: int, timeout_s: float = 10.0) -> None:
+    """PARAM_SET an integer parameter and wait for its PARAM_VALUE echo (PX4 packs ints
+    byte-wise into the float, ArduPilot casts); nobody else may hold the client port."""
+    conn = mavutil.mavlink_connection(sitl.link, source_system=255, source_component=190,
+                                      dialect="ardupilotmega")
+    int32 = mavutil.mavlink.MAV_PARAM_TYPE_INT32
+    wire = (struct.unpack("<f", struct.pack("<i", value))[0] if sitl.autopilot == "px4"
+            else float(value))
+    try:
+        deadline = time.monotonic() + timeout_s
+        next_send = 0.0
+        while time.monotonic() < deadline:
+            if time.monotonic() >= next_send:
+                conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                        mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                conn.mav.param_set_send(sitl.system_id, 1, name.encode(), wire, int32)
+                next_send = time.monotonic() + 1.0
+            msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+            if msg is not None and msg.param_id == name and msg.param_value == wire:
+                return
+        raise RuntimeError(f"{sitl.autopilot} SITL did not confirm {name} = {value}")
+    finally:
+        conn.close()
+
+
+def wait_disarmed(sitl: Sitl, timeout_s: float) -> None:
+    """Block until the SITL's heartbeat says disarmed (after a client died mid-flight, its
+    own failsafe lands it); nobody else may have the client port bound meanwhile."""
+    conn = mavutil.mavlink_connection(sitl.link, source_system=255, source_component=190,
+                                      dialect="ardupilotmega")
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            if (msg is not None and msg.get_srcComponent() == 1
+                    and not msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED):
+                return
+        raise RuntimeError(f"{sitl.autopilot} SITL still armed after {timeout_s:g} s")
+    finally:
+        conn.close()
+
+
 @contextmanager
 def running_sitl(autopilot: str, slot: int, *, camera: bool = True,
                  speedup: float | None = None, ready: bool = True,
@@ -229,3 +273,64 @@ def running_sitl(autopilot: str, slot: int, *, camera: bool = True,
         stop_sitl(proc)
         log.close()
         shutil.rmtree(workdir, ignore_errors=True)
+
+
+def read_tlog(path: Path) -> list:
+    """Every message of a .tlog (fly-mission's: what it sent and what the vehicle sent)."""
+    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    out = []
+    try:
+        while (msg := conn.recv_match()) is not None:
+            if msg.get_type() != "BAD_DATA":
+                out.append(msg)
+    finally:
+        conn.close()
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class TrackSample:
+    """The vehicle's own LOCAL_POSITION_NED at one instant."""
+
+    t_s: float
+    position: tuple[float, float, float]
+    speed_m_s: float
+
+
+class TlogTrack:
+    """What the autopilot itself reported, from a .tlog: position, arming, landing, photos."""
+
+    def __init__(self, messages: list) -> None:
+        own = [m for m in messages if m.get_srcComponent() == 1 and m.get_srcSystem() != 255]
+        self.samples = [TrackSample(m.time_boot_ms / 1000.0, (m.x, m.y, m.z),
+                                    math.sqrt(m.vx ** 2 + m.vy ** 2 + m.vz ** 2))
+                        for m in own if m.get_type() == "LOCAL_POSITION_NED"]
+        self.heartbeats = [m for m in own if m.get_type() == "HEARTBEAT"
+                           and m.type != mavutil.mavlink.MAV_TYPE_GCS]
+        self.landed = [m.landed_state for m in own if m.get_type() == "EXTENDED_SYS_STATE"]
+        self._images = {m.img_idx for m in messages if m.get_type() == "CAMERA_FEEDBACK"}
+        self._images |= {m.image_index for m in messages
+                         if m.get_type() == "CAMERA_IMAGE_CAPTURED" and m.capture_result == 1}
+
+    def at(self, t_s: float) -> TrackSample:
+        """The sample nearest to vehicle time t_s (s since the vehicle booted)."""
+        if not self.samples:
+            raise ValueError("the tlog holds no LOCAL_POSITION_NED")
+        return min(self.samples, key=lambda s: abs(s.t_s - t_s))
+
+    def confirmations(self) -> int:
+        """Distinct photographs the vehicle confirmed."""
+        return len(self._images)
+
+    def ever_armed(self) -> bool:
+        """Any autopilot heartbeat with the armed flag."""
+        return any(h.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+                   for h in self.heartbeats)
+
+    def last_armed(self) -> bool:
+        """The last autopilot heartbeat's armed flag."""
+        return bool(self.heartbeats[-1].base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def last_landed_state(self) -> int:
+        """The last EXTENDED_SYS_STATE.landed_state (1 on ground)."""
+        return self.landed[-1] if self.landed else 0

@@ -1,0 +1,229 @@
+"""fly-mission against the real autopilots: ArduPilot Copter SITL and PX4 SIH (issue 9).
+
+Each autopilot gets one SITL with a camera for the flights (mission, Ctrl-C, SIGKILL and
+--resume, flown one after the other on the same vehicle, each starting and ending on the
+ground) and one without (the pre-flight refusal). Assertions about where the vehicle was
+are made on the SITL's own telemetry as fly-mission's .tlog recorded it, not on what the
+client concluded. Skips, saying so, when ../shared/sitl is absent.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mission.frames import Alignment, CloudPose
+from mission.path import read_path_csv
+from tests.integration.faults_support import (
+    EXIT_INTERRUPTED,
+    flight_records,
+    fly_cmd,
+    log_has,
+    logged_captures,
+    popen,
+    stop,
+    wait_until,
+)
+from tests.integration.sitl import (
+    Sitl,
+    TlogTrack,
+    read_tlog,
+    running_sitl,
+    set_param,
+    skip_without_sitl,
+    wait_disarmed,
+)
+
+pytestmark = [pytest.mark.integration, skip_without_sitl()]
+TEST_TIMEOUT_S = 150
+
+ROOT = Path(__file__).resolve().parents[2]
+SITL_PATH = Path(__file__).parent / "data" / "sitl_path.csv"
+VEHICLE_YAML = ROOT / "configs" / "vehicle.yaml"
+CAPTURE_ROWS = (1, 2, 3, 4, 5, 6)
+SLOTS = {"ardupilot": (0, 1), "px4": (2, 3)}  # (with camera, without) instance offsets
+
+LOSS_FAILSAFE_LAND = {"ardupilot": ("FS_GCS_ENABLE", 5), "px4": ("COM_OBL_RC_ACT", 4)}
+"""Land when the client goes silent: ArduPilot's GCS failsafe (5 = Land), PX4's offboard-
+loss action (4 = Land)."""
+PLANNED_TOLERANCE_M = {"ardupilot": 0.15, "px4": 0.9}
+"""How far the SITL's own telemetry at a capture may be from the planned geometry: a few
+cm on ArduPilot (its SITL hovers within mm); on PX4 SIH the estimate wanders 0.14-0.43 m
+per axis in hover (docs/simulator.md), and the difference of two captures doubles it."""
+SPEED_TOLERANCE_M_S = {"ardupilot": 0.15, "px4": 0.7}
+BOOKKEEPING_TOLERANCE_M = 0.08
+"""The client's recorded capture pose vs the SITL's LOCAL_POSITION_NED at that moment:
+the same estimate, a few messages apart."""
+PX4_SETTLE = {"settle_position_m": 0.6, "settle_speed_m_s": 0.5}
+"""Until the capture policy of issue 9 lands, the client's 0.10 m / 0.05 m/s settle test is
+never met on PX4 SIH's wandering hover; these are what it can do."""
+
+
+def _config(tmp_path: Path, autopilot: str) -> Path:
+    data = yaml.safe_load(VEHICLE_YAML.read_text())
+    if autopilot == "px4":
+        data.update(PX4_SETTLE)
+    out = tmp_path / f"vehicle-{autopilot}.yaml"
+    out.write_text(yaml.safe_dump(data))
+    return out
+
+
+def _fly_args(sitl: Sitl) -> list[str]:
+    return ["--link", sitl.link, "--autopilot", sitl.autopilot]
+
+
+def _client_help() -> str:
+    return subprocess.run([sys.executable, "-m", "link.cli", "--help"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=30).stdout
+
+
+HAS_CAMERA_CHECK = "--no-camera-check" in _client_help()
+
+
+@pytest.fixture(scope="module", params=["ardupilot", "px4"])
+def sitl(request: pytest.FixtureRequest) -> Iterator[Sitl]:
+    """One real SITL with a camera per autopilot, shared by the flights of this module."""
+    with running_sitl(request.param, SLOTS[request.param][0]) as s:
+        yield s
+
+
+def _assert_captures_match_telemetry(log_dir: Path, autopilot: str, rows: tuple[int, ...]
+                                     ) -> None:
+    """Every capture confirmed once, and the SITL's own telemetry at each capture matches
+    the plan's geometry, the client's record, and shows the vehicle at rest."""
+    records = flight_records(log_dir)
+    captures = logged_captures(records)
+    assert Counter(c["row"] for c in captures) == Counter(rows), "each capture exactly once"
+    path = read_path_csv(SITL_PATH)
+    vehicle = yaml.safe_load(VEHICLE_YAML.read_text())
+    align = Alignment.for_path(path.rows[0].position_m, vehicle["takeoff_height_m"], None,
+                               math.radians(vehicle["heading_deg"]))
+    track = TlogTrack(read_tlog(log_dir / "flight.tlog"))
+    assert track.confirmations() >= len(rows), "the autopilot confirmed every photograph"
+    first = None
+    for c in sorted(captures, key=lambda c: c["row"]):
+        got = track.at(c["time_s"])
+        planned = align.to_ned(CloudPose(**_pose(c["planned"])))
+        recorded = align.to_ned(CloudPose(**_pose(c["actual"])))
+        if first is None:
+            first = (got, planned, recorded)
+            continue
+        d_got = [a - b for a, b in zip(got.position, first[0].position, strict=True)]
+        d_plan = [a - b for a, b in zip(_ned(planned), _ned(first[1]), strict=True)]
+        d_rec = [a - b for a, b in zip(_ned(recorded), _ned(first[2]), strict=True)]
+        assert math.dist(d_got, d_plan) < PLANNED_TOLERANCE_M[autopilot], (
+            f"row {c['row']}: telemetry {d_got} vs plan {d_plan}")
+        assert math.dist(d_got, d_rec) < BOOKKEEPING_TOLERANCE_M, (
+            f"row {c['row']}: telemetry {d_got} vs the client's record {d_rec}")
+        assert got.speed_m_s < SPEED_TOLERANCE_M_S[autopilot], (
+            f"row {c['row']}: moving at {got.speed_m_s:.2f} m/s")
+
+
+def _pose(p: dict) -> dict:
+    return {"x_m": p["x_m"], "y_m": p["y_m"], "z_m": p["z_m"], "yaw_rad": p["yaw_rad"]}
+
+
+def _ned(p) -> tuple[float, float, float]:
+    return (p.north_m, p.east_m, p.down_m)
+
+
+def _assert_landed(log_dir: Path) -> None:
+    track = TlogTrack(read_tlog(log_dir / "flight.tlog"))
+    assert not track.last_armed(), "the SITL's last heartbeat says disarmed"
+    assert track.last_landed_state() == 1, "the SITL's last EXTENDED_SYS_STATE says on ground"
+
+
+def test_mission_every_capture_confirmed_on_the_real_autopilot(sitl: Sitl, tmp_path: Path):
+    log_dir = tmp_path / "log"
+    done = subprocess.run(
+        fly_cmd(log_dir, *_fly_args(sitl), config=_config(tmp_path, sitl.autopilot),
+                path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    n = len(CAPTURE_ROWS)
+    assert f"{n}/{n} captures confirmed" in done.stdout + done.stderr
+    _assert_captures_match_telemetry(log_dir, sitl.autopilot, CAPTURE_ROWS)
+    _assert_landed(log_dir)
+
+
+def test_ctrl_c_mid_mission_lands(sitl: Sitl, tmp_path: Path):
+    log_dir = tmp_path / "log"
+    client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=_config(tmp_path, sitl.autopilot),
+                           path=SITL_PATH), stdout=tmp_path / "out")
+    try:
+        wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"), 60,
+                   "the first capture")
+        client.send_signal(signal.SIGINT)
+        code = client.wait(timeout=60)
+    finally:
+        stop(client)
+    assert code == EXIT_INTERRUPTED, (tmp_path / "out").read_text()[-3000:]
+    records = flight_records(log_dir)
+    assert records[-1]["event"] == "session_end" and records[-1]["outcome"] == "interrupted"
+    _assert_landed(log_dir)
+
+
+def test_sigkill_then_resume_completes(sitl: Sitl, tmp_path: Path):
+    """The SITL outlives the killed client. Both real autopilots hover on for ever at
+    factory settings (ArduPilot FS_GCS_ENABLE 0 holds the GUIDED target; PX4 holds), and
+    fly-mission refuses an armed vehicle, so the test sets the loss failsafe to Land, as
+    an operator would; --resume then flies only the captures not yet confirmed."""
+    set_param(sitl, *LOSS_FAILSAFE_LAND[sitl.autopilot])
+    log_dir = tmp_path / "log"
+    config = _config(tmp_path, sitl.autopilot)
+    client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=config, path=SITL_PATH),
+                   stdout=tmp_path / "first.out")
+    try:
+        wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"
+                                   and r["index"] == 1), 60, "the second capture")
+        os.kill(client.pid, signal.SIGKILL)
+        client.wait(timeout=5)
+    finally:
+        stop(client)
+    first = flight_records(log_dir)
+    assert first[-1]["event"] != "session_end", "killed, not ended"
+    done_rows = {r["row"] for r in logged_captures(first)}
+    assert done_rows >= {1, 2}
+    wait_disarmed(sitl, 60)  # the client refuses a vehicle that is already armed
+    resumed = subprocess.run(
+        fly_cmd(log_dir, *_fly_args(sitl), "--resume", str(log_dir), config=config,
+                path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    records = flight_records(log_dir)
+    counts = Counter(r["row"] for r in logged_captures(records))
+    assert counts == Counter(CAPTURE_ROWS), f"each capture once across both sessions: {counts}"
+    _assert_landed(log_dir)
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+@pytest.mark.xfail(not HAS_CAMERA_CHECK, strict=True,
+                   reason="fly-mission has no pre-flight camera check yet (issue 9, i9-link)")
+def test_no_camera_refused_before_take_off(autopilot: str, tmp_path: Path):
+    """Factory parameters (no camera): fly-mission must refuse on the ground, one line
+    naming the parameter to set; arming at all is a failure, found as soon as it happens."""
+    log_dir = tmp_path / "log"
+    with running_sitl(autopilot, SLOTS[autopilot][1], camera=False) as s:
+        client = popen(fly_cmd(log_dir, *_fly_args(s), config=_config(tmp_path, autopilot),
+                               path=SITL_PATH), stdout=tmp_path / "out")
+        try:
+            wait_until(lambda: client.poll() is not None or log_has(
+                log_dir, lambda r: r["event"] in ("armed", "takeoff")), 60,
+                "fly-mission to refuse or to arm")
+            armed = client.poll() is None
+        finally:
+            stop(client)
+    out = (tmp_path / "out").read_text()
+    assert not armed, "fly-mission armed a vehicle that cannot take a photograph"
+    assert client.returncode == 1, out[-2000:]
+    last = out.strip().splitlines()[-1]
+    assert "CAM1_TYPE" in last or "TRIG_MODE" in last, last
+    track = TlogTrack(read_tlog(log_dir / "flight.tlog"))
+    assert track.heartbeats and not track.ever_armed(), "refused before arming"
