@@ -12,7 +12,6 @@ import argparse
 import dataclasses
 import json
 import math
-import re
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
@@ -105,9 +104,6 @@ def _parse_box(values: Sequence[float]) -> OrientedBox:
     return OrientedBox(min_m=lo, max_m=hi, yaw_rad=math.radians(values[6]))
 
 
-_WHERE = re.compile(r"(image|segment|row) (\d+):")
-
-
 def _coverage_findings(path: MissionPath, mission: MissionConfig, points: Any,
                        box: OrientedBox) -> list[Finding]:
     """The planner's verification of ``path`` against the cloud in ``box``, as findings."""
@@ -120,15 +116,8 @@ def _coverage_findings(path: MissionPath, mission: MissionConfig, points: Any,
     yaw = np.array([r.yaw_rad for r in path.rows], dtype=float)
     result = verify_plan(points, dataclasses.replace(mission, box=box), waypoints, capture,
                          yaw)
-    findings = []
-    for text in result.failures:
-        where = _WHERE.match(text)
-        row = None
-        if where is not None:
-            kind, i = where.group(1), int(where.group(2))
-            row = path.captures[i] if kind == "image" else i + 1 if kind == "segment" else i
-        code = "coverage" if text.startswith("P7 coverage") else "verify"
-        findings.append(Finding("error", code, row, f"planner verification: {text}"))
+    findings = [Finding("error", "coverage" if f.constraint == "coverage" else "verify", f.row,
+                        f"planner verification: {f}") for f in result.failures]
     findings.append(Finding("info", "coverage", None, f"{result.coverage:.2%} of "
                             f"{result.total_points} plane points in the box seen by an image "
                             f"({result.covered_points} covered)"))

@@ -87,7 +87,7 @@ def _main(argv: Sequence[str] | None) -> int:
     print_summary(document)
     print("wrote " + ", ".join(str(p) for p in written))
     if not verification.passed:
-        print(f"{PROG}: verification failed: {'; '.join(verification.failures[:5])}",
+        print(f"{PROG}: verification failed: {'; '.join(map(str, verification.failures[:5]))}",
               file=sys.stderr)
         return EXIT_REFUSED
     return EXIT_OK

@@ -108,7 +108,9 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
     }
     if verification is not None:
         doc["verification"] = {
-            "passed": verification.passed, "failures": list(verification.failures),
+            "passed": verification.passed,
+            "failures": [{**asdict(f), "margin": _num(f.margin), "message": str(f)}
+                         for f in verification.failures],
             "coverage": verification.coverage,
             "covered_points": verification.covered_points,
             "tested_points": verification.total_points,

@@ -23,7 +23,7 @@ def summary_table(document: dict) -> Table:
     if ver:
         table.add_row("coverage", f"{ver['coverage']:.2%} (every point ray-tested)")
         table.add_row("verification", "passed" if ver["passed"] else
-                      "FAILED: " + "; ".join(ver["failures"][:3]))
+                      "FAILED: " + "; ".join(f["message"] for f in ver["failures"][:3]))
     if poses:
         gsd = [document["inputs"]["planner"]["max_gsd_m"] - p["margins"]["P3"] for p in poses]
         angle = [document["inputs"]["planner"]["max_view_angle_rad"] - p["margins"]["P2"]

@@ -13,23 +13,64 @@ are applied to what the path actually does:
   the nominal footprint at the working distance the cells were cut for;
 * P7 as coverage: the share of plane-of-interest points that at least one image sees
   inside its frame, unoccluded, at the required resolution and in focus.
+
+There is one function per check (``check_segments``, ``check_flight_volume``,
+``check_images``, ``check_overlap``, ``check_coverage``); each unmet constraint is a
+``Failure`` record (constraint, subject, index, row, margin, unit), so ``check-mission``
+maps it to a path row without parsing text.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from mission.clearance import bounds_m, clearance_index, segment_clearance_m
+from mission.clearance import ClearanceIndex, bounds_m, clearance_index, segment_clearance_m
 from mission.config import MissionConfig
 from planner import constraints as C
-from planner.cells import members_of, sample_plane
+from planner.cells import PlaneSamples, members_of, sample_plane
 from planner.grid import Grid, build_grid, default_flight_volume, rays_blocked
 from planner.plane import Plane, fit_plane
+
+NAMES = {**C.NAMES, "P6": "overlap", "P8": "image groups", "coverage": "coverage",
+         "volume": "flight volume"}
+"""What each constraint of a ``Failure`` is called (P1-P5, P7 per image as in
+``constraints.py``; P6, P8 and coverage on the actual footprints; the flight volume)."""
+UNITS = {**C.UNITS, "P6": "share", "P8": "groups", "coverage": "share", "volume": "m"}
+"""The unit of each constraint's margin."""
+
+Subject = Literal["image", "segment", "row", "plan"]
+
+
+@dataclass(frozen=True, slots=True)
+class Failure:
+    """One unmet constraint, as a value callers can act on (no text to parse back).
+
+    ``index`` counts within ``subject``: images in capture order, segment i joins rows i
+    and i + 1, rows of the path; None for the plan as a whole. ``row`` is the path row it
+    concerns (an image's capture row, a segment's end row), None for the plan.
+    ``margin`` (< 0) says by how much it is missed, in ``unit``.
+    """
+
+    constraint: str
+    subject: Subject
+    index: int | None
+    row: int | None
+    margin: float
+    unit: str
+    note: str = ""
+    """The numbers as a reader wants them, e.g. "0.312 m < 0.5 m"."""
+
+    def __str__(self) -> str:
+        where = "plan" if self.index is None else f"{self.subject} {self.index}"
+        note = f" ({self.note})" if self.note else ""
+        return (f"{where}: {self.constraint} {NAMES[self.constraint]} margin "
+                f"{self.margin:.4g} {self.unit}{note}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,7 +100,7 @@ class Verification:
     covered_points: int
     total_points: int
     footprints_uv_m: np.ndarray
-    failures: tuple[str, ...] = field(default_factory=tuple)
+    failures: tuple[Failure, ...] = field(default_factory=tuple)
 
     @property
     def passed(self) -> bool:
@@ -106,7 +147,8 @@ def image_footprints(plane: Plane, positions_m: np.ndarray, yaw_rad: np.ndarray,
 def overlap_graph(footprints: np.ndarray, overlap_x: float,
                   overlap_y: float) -> tuple[np.ndarray, np.ndarray]:
     """(k, k) bool: images i, j overlap by at least the ratios along u and v (of the
-    smaller image), and (k,) the best pair ratio per image (min of the two axes)."""
+    smaller image), and (k, k) the pair's margin: the smaller of (ratio - required) along
+    u and v (share; NaN for an image without a footprint)."""
     lo_u, lo_v, hi_u, hi_v = (footprints[:, i] for i in range(4))
     w = hi_u - lo_u
     h = hi_v - lo_v
@@ -116,20 +158,32 @@ def overlap_graph(footprints: np.ndarray, overlap_x: float,
     rv = inter_v / np.minimum(h[:, None], h[None])
     link = (ru >= overlap_x) & (rv >= overlap_y)
     np.fill_diagonal(link, False)
-    return np.nan_to_num(link, nan=False).astype(bool), np.minimum(ru, rv)
+    return np.nan_to_num(link, nan=False).astype(bool), np.minimum(ru - overlap_x,
+                                                                   rv - overlap_y)
 
 
-def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
-                capture: np.ndarray, yaw_rad: np.ndarray,
-                views: tuple[np.ndarray, np.ndarray] | None = None,
-                settings: VerifySettings = VerifySettings()) -> Verification:
-    """Check the path (waypoints (w, 3), capture (w,) bool, yaw (w,)) against the cloud.
+@dataclass(frozen=True, slots=True)
+class _Context:
+    """What every check needs: the rebuilt plane, grid and clearance index, and the images."""
 
-    ``views`` = (centre_uv (k, 2), half (k, 2)) per capture, in capture order, if known;
-    without them each image's view is the set of plane samples it sees most centrally.
-    """
-    p, cam = config.planner, config.camera
-    rng = np.random.default_rng(settings.seed)
+    config: MissionConfig
+    plane: Plane
+    samples: PlaneSamples
+    grid: Grid
+    index: ClearanceIndex
+    inliers: np.ndarray
+    positions_m: np.ndarray
+    """(k, 3) capture positions, in capture order."""
+    yaw_rad: np.ndarray
+    capture_rows: np.ndarray
+    """(k,) the path row of each image."""
+    tolerance: float
+
+
+def _context(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
+             capture: np.ndarray, yaw_rad: np.ndarray, settings: VerifySettings) -> _Context:
+    """Rebuild plane, grid and clearance index from the cloud alone (not the planner's)."""
+    p = config.planner
     plane = fit_plane(points_m, config.box, p, np.random.default_rng(settings.seed))
     if p.flight_volume_min_m is not None:
         fmin, fmax = np.array(p.flight_volume_min_m), np.array(p.flight_volume_max_m)
@@ -145,82 +199,149 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
                       np.maximum(cameras.max(axis=0), inlier_hi), surround)
     reach = p.clearance_m + grid.voxel_m
     index = clearance_index(points_m, waypoints_m.min(axis=0), waypoints_m.max(axis=0), reach)
-    failures: list[str] = []
-    tol = -settings.tolerance
-    pos = waypoints_m[capture]
-    yaw = yaw_rad[capture]
-    k = len(pos)
-    # segments
-    seg = segment_clearance_m(index, waypoints_m[:-1], waypoints_m[1:], grid.step_m)
-    inside = grid.in_flight_volume(waypoints_m)
-    for i in np.flatnonzero(seg < p.clearance_m + tol):
-        failures.append(f"segment {i}: P1 clearance {seg[i]:.3f} m < {p.clearance_m:g} m")
-    for i in np.flatnonzero(~inside):
-        failures.append(f"row {i}: outside the flight volume")
+    return _Context(config, plane, samples, grid, index, inliers, waypoints_m[capture],
+                    yaw_rad[capture], np.flatnonzero(capture), settings.tolerance)
+
+
+def check_segments(ctx: _Context, waypoints_m: np.ndarray) -> tuple[np.ndarray, list[Failure]]:
+    """P1 along every straight segment: (w - 1,) clearance (m, sampled, less half the
+    step) and a failure per segment closer than ``clearance_m``."""
+    limit = ctx.config.planner.clearance_m
+    seg = segment_clearance_m(ctx.index, waypoints_m[:-1], waypoints_m[1:], ctx.grid.step_m)
+    failures = [Failure("P1", "segment", int(i), int(i) + 1, float(seg[i] - limit), "m",
+                        f"{seg[i]:.3f} m < {limit:g} m")
+                for i in np.flatnonzero(seg < limit - ctx.tolerance)]
+    return seg, failures
+
+
+def check_flight_volume(ctx: _Context, waypoints_m: np.ndarray) -> list[Failure]:
+    """Every row inside the flight volume; the margin is the depth inside it (m, < 0
+    outside)."""
+    g = ctx.grid
+    depth = np.minimum(waypoints_m - g.flight_min_m, g.flight_max_m - waypoints_m).min(axis=1)
+    return [Failure("volume", "row", int(i), int(i), float(depth[i]), "m",
+                    "outside the flight volume")
+            for i in np.flatnonzero(~g.in_flight_volume(waypoints_m))]
+
+
+def _central_views(ctx: _Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Without the planner's views: each image answers for the plane samples it sees most
+    centrally (the planner's cells, reconstructed from the images alone; parts of a frame
+    another image sees better may be hidden, coverage judges those). Returns the CSR
+    (ptr, members) of samples per image and where each optical axis meets the plane."""
+    cam, plane, samples = ctx.config.camera, ctx.plane, ctx.samples
+    pos, yaw, k = ctx.positions_m, ctx.yaw_rad, len(ctx.positions_m)
+    pair = C.project(np.repeat(pos, len(samples.uv_m), 0), np.repeat(yaw, len(samples.uv_m)),
+                     np.tile(plane.to_world(samples.uv_m), (k, 1)), plane.normal)
+    th, tv = math.tan(cam.hfov_rad / 2), math.tan(cam.vfov_rad / 2)
+    with np.errstate(invalid="ignore"):
+        radius = np.maximum(np.abs(pair.a) / th, np.abs(pair.b) / tv)
+    radius = np.where(C.in_frame(pair, cam), radius, np.inf).reshape(k, -1)
+    best = np.argmin(radius, axis=0) if k else np.zeros(0, dtype=np.int64)
+    seen = np.isfinite(radius.min(axis=0)) if k else np.zeros(0, dtype=bool)
+    lists = [np.flatnonzero(seen & (best == j)) for j in range(k)]
+    ptr = np.concatenate([[0], np.cumsum([len(m) for m in lists])]).astype(np.int64)
+    members = np.concatenate(lists) if lists else np.zeros(0, np.int64)
+    # P2 about where the optical axis meets the plane (the image's own centre)
+    forward = np.column_stack([np.cos(yaw), np.sin(yaw), np.zeros(k)])
+    along = ((plane.origin_m - pos) @ plane.normal) / np.where(
+        np.abs(forward @ plane.normal) > 1e-12, forward @ plane.normal, np.nan)
+    along = np.where(along > 0, along, np.nan)  # looking away: no centre, P2 fails
+    return ptr, members, plane.to_plane(pos + along[:, None] * forward)[:, :2]
+
+
+def check_images(ctx: _Context, views: tuple[np.ndarray, np.ndarray] | None
+                 ) -> tuple[dict[str, np.ndarray], list[Failure]]:
+    """P1-P5 per image (and P7 "the view lies in the image" when the views are given):
+    the margins (k,) per constraint and a failure per unmet one."""
+    p, cam, plane = ctx.config.planner, ctx.config.camera, ctx.plane
+    pos, yaw, k = ctx.positions_m, ctx.yaw_rad, len(ctx.positions_m)
     margins: dict[str, np.ndarray] = {}
-    margins["P1"] = C.p1_clearance_margin(index, grid, pos, p.clearance_m)
+    margins["P1"] = C.p1_clearance_margin(ctx.index, ctx.grid, pos, p.clearance_m)
     if views is not None:
         centre_uv, half = views
-        ptr, members = members_of(samples, centre_uv, half)
+        ptr, members = members_of(ctx.samples, centre_uv, half)
     else:
-        # without the views, each image answers for the samples it sees most centrally
-        # (the planner's cells, reconstructed from the images alone): parts of a frame
-        # that another image sees better may be hidden (coverage judges those)
-        pair = C.project(np.repeat(pos, len(samples.uv_m), 0), np.repeat(yaw, len(samples.uv_m)),
-                         np.tile(plane.to_world(samples.uv_m), (k, 1)), plane.normal)
-        th, tv = math.tan(cam.hfov_rad / 2), math.tan(cam.vfov_rad / 2)
-        with np.errstate(invalid="ignore"):
-            radius = np.maximum(np.abs(pair.a) / th, np.abs(pair.b) / tv)
-        radius = np.where(C.in_frame(pair, cam), radius, np.inf).reshape(k, -1)
-        best = np.argmin(radius, axis=0) if k else np.zeros(0, dtype=np.int64)
-        seen = np.isfinite(radius.min(axis=0)) if k else np.zeros(0, dtype=bool)
-        lists = [np.flatnonzero(seen & (best == j)) for j in range(k)]
-        ptr = np.concatenate([[0], np.cumsum([len(m) for m in lists])]).astype(np.int64)
-        members = np.concatenate(lists) if lists else np.zeros(0, np.int64)
-        # P2 about where the optical axis meets the plane (the image's own centre)
-        forward = np.column_stack([np.cos(yaw), np.sin(yaw), np.zeros(k)])
-        along = ((plane.origin_m - pos) @ plane.normal) / np.where(
-            np.abs(forward @ plane.normal) > 1e-12, forward @ plane.normal, np.nan)
-        along = np.where(along > 0, along, np.nan)  # looking away: no centre, P2 fails
-        centre_uv = plane.to_plane(pos + along[:, None] * forward)[:, :2]
+        ptr, members, centre_uv = _central_views(ctx)
         half = None
     owner = np.repeat(np.arange(k), np.diff(ptr))
-    world = plane.to_world(samples.uv_m)
-    g = plane.to_world(centre_uv)
-    margins["P2"] = C.p2_view_angle_margin(pos, g, plane.normal, p.max_view_angle_rad)
+    world = plane.to_world(ctx.samples.uv_m)
+    margins["P2"] = C.p2_view_angle_margin(pos, plane.to_world(centre_uv), plane.normal,
+                                           p.max_view_angle_rad)
     proj = C.project(pos[owner], yaw[owner], world[members], plane.normal)
     margins["P3"] = C.p3_resolution_margin(proj, owner, k, cam, p.max_gsd_m)
     margins["P4"] = C.p4_focus_margin(proj, owner, k, cam)
-    margins["P5"] = C.p5_occlusion_margin(grid, pos, world[members], owner, k,
+    margins["P5"] = C.p5_occlusion_margin(ctx.grid, pos, world[members], owner, k,
                                           C.occlusion_skip_m(p.ransac_distance_m))
     if half is not None:
         from planner.poses import cell_corners  # the same rectangle corners as the planner
         margins["P7"] = C.p7_cell_margin(pos, yaw, cell_corners(plane, centre_uv, half),
                                          plane.normal, cam)
-    for name, values in margins.items():
-        for i in np.flatnonzero(~(values >= tol)):
-            failures.append(f"image {i}: {name} {C.NAMES[name]} margin {values[i]:.4g} "
-                            f"{C.UNITS[name]}")
-    # P6, P8 on the actual footprints
-    foot = image_footprints(plane, pos, yaw, cam.hfov_rad, cam.vfov_rad)
-    link, _ = overlap_graph(foot, p.overlap_x, p.overlap_y)
+    failures = [Failure(name, "image", int(i), int(ctx.capture_rows[i]), float(values[i]),
+                        UNITS[name])
+                for name, values in margins.items()
+                for i in np.flatnonzero(~(values >= -ctx.tolerance))]
+    return margins, failures
+
+
+def check_overlap(ctx: _Context) -> tuple[np.ndarray, np.ndarray, int, list[Failure]]:
+    """P6 and P8 on the actual footprints: (k, 4) footprints, (k,) bool "another image
+    overlaps it by the required ratios", the number of connected image groups, failures."""
+    p, cam = ctx.config.planner, ctx.config.camera
+    k = len(ctx.positions_m)
+    foot = image_footprints(ctx.plane, ctx.positions_m, ctx.yaw_rad, cam.hfov_rad, cam.vfov_rad)
+    link, pair_margin = overlap_graph(foot, p.overlap_x, p.overlap_y)
     overlap_ok = link.any(axis=1) if k > 1 else np.ones(k, dtype=bool)
-    for i in np.flatnonzero(~overlap_ok):
-        failures.append(f"image {i}: P6 no other image overlaps it by {p.overlap_x:g} x "
+    np.fill_diagonal(pair_margin, -np.inf)
+    best = np.nan_to_num(pair_margin, nan=-np.inf).max(axis=1) if k > 1 else np.zeros(k)
+    failures = [Failure("P6", "image", int(i), int(ctx.capture_rows[i]), float(best[i]),
+                        UNITS["P6"], f"no other image overlaps it by {p.overlap_x:g} x "
                         f"{p.overlap_y:g}")
+                for i in np.flatnonzero(~overlap_ok)]
     components = int(connected_components(csr_matrix(link), directed=False)[0]) if k else 0
     if components > 1:
-        failures.append(f"P8: the images form {components} unconnected groups")
-    # P7 as coverage of the plane's points
-    total = len(inliers)
+        failures.append(Failure("P8", "plan", None, None, float(1 - components), UNITS["P8"],
+                                f"the images form {components} unconnected groups"))
+    return foot, overlap_ok, components, failures
+
+
+def check_coverage(ctx: _Context, settings: VerifySettings
+                   ) -> tuple[float, int, int, list[Failure]]:
+    """P7 as coverage: the share of (a seeded subsample of) the plane's points some image
+    sees; returns (coverage, covered, tested, failures)."""
+    total = len(ctx.inliers)
+    rng = np.random.default_rng(settings.seed)
     pick = rng.choice(total, size=min(total, settings.coverage_points), replace=False)
-    test = inliers[pick]
-    covered = _covered(test, plane, pos, yaw, grid, config)
+    test = ctx.inliers[pick]
+    covered = _covered(test, ctx.plane, ctx.positions_m, ctx.yaw_rad, ctx.grid, ctx.config)
     coverage = float(covered.mean()) if len(test) else 0.0
+    failures = []
     if coverage < settings.required_coverage:
-        failures.append(f"P7 coverage {coverage:.2%} < {settings.required_coverage:.1%}")
-    return Verification(margins, seg, overlap_ok, components, coverage, int(covered.sum()),
-                        len(test), foot, tuple(failures))
+        failures.append(Failure("coverage", "plan", None, None,
+                                coverage - settings.required_coverage, UNITS["coverage"],
+                                f"{coverage:.2%} < {settings.required_coverage:.1%}"))
+    return coverage, int(covered.sum()), len(test), failures
+
+
+def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
+                capture: np.ndarray, yaw_rad: np.ndarray,
+                views: tuple[np.ndarray, np.ndarray] | None = None,
+                settings: VerifySettings = VerifySettings()) -> Verification:
+    """Check the path (waypoints (w, 3), capture (w,) bool, yaw (w,)) against the cloud.
+
+    ``views`` = (centre_uv (k, 2), half (k, 2)) per capture, in capture order, if known;
+    without them each image's view is the set of plane samples it sees most centrally.
+    """
+    ctx = _context(points_m, config, waypoints_m, capture, yaw_rad, settings)
+    seg, seg_failures = check_segments(ctx, waypoints_m)
+    volume_failures = check_flight_volume(ctx, waypoints_m)
+    margins, image_failures = check_images(ctx, views)
+    foot, overlap_ok, components, overlap_failures = check_overlap(ctx)
+    coverage, covered, tested, coverage_failures = check_coverage(ctx, settings)
+    failures = (seg_failures + volume_failures + image_failures + overlap_failures
+                + coverage_failures)
+    return Verification(margins, seg, overlap_ok, components, coverage, covered, tested, foot,
+                        tuple(failures))
 
 
 def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
