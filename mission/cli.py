@@ -149,7 +149,7 @@ def run_checks(args: argparse.Namespace) -> list[Finding]:
     planner: PlannerParams | None = mission.planner if mission is not None else None
     points = None
     if args.cloud is not None:
-        from mission.cloud import read_cloud  # open3d loads only when a cloud is given
+        from mission.cloud import read_cloud  # only when a cloud is given
 
         points = read_cloud(args.cloud, _cloud_source(args.cloud, args.up_axis, mission))
     findings = check_mission(path, vehicle, planner=planner, cloud_points=points)

@@ -1,25 +1,34 @@
 """Read a site's point cloud and bring it to the planner's frame (meters, z up).
 
-PLY, PCD, XYZ, XYZN, XYZRGB and PTS go through open3d; LAS/LAZ through ``laspy`` when
-it is installed. Non-finite points are dropped. The config's 4x4 ``transform`` (or,
-without one, its ``up_axis``) is applied before anything else, so every later stage and
-every output is in that z-up "cloud frame".
+Binary PLY and PCD are read by numpy (``mission/pointfile.py``: only x, y, z, straight
+from a memory map of the file); ASCII or compressed PLY/PCD, XYZ, XYZN, XYZRGB and PTS
+go through open3d; LAS/LAZ through ``laspy`` when it is installed. The point count is
+known before anything is read (the header, or the file's lines), and a cloud above the
+config's ``max_points`` is refused then. The config's 4x4 ``transform`` (or, without
+one, its ``up_axis``) is applied while the columns are converted to float64 (nothing
+for an identity), so every later stage and every output is in that z-up "cloud frame".
+Non-finite points are dropped.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from mission.config import CloudSource
 from mission.errors import InputError
+from mission.pointfile import map_xyz, read_pcd_header, read_ply_header
 
-OPEN3D_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
+HEADER_SUFFIXES = (".ply", ".pcd")
+TEXT_SUFFIXES = (".xyz", ".xyzn", ".xyzrgb", ".pts")
+OPEN3D_SUFFIXES = HEADER_SUFFIXES + TEXT_SUFFIXES
 LAS_SUFFIXES = (".las", ".laz")
 
 _AXES = {"+x": (0, 1.0), "-x": (0, -1.0), "+y": (1, 1.0), "-y": (1, -1.0),
          "+z": (2, 1.0), "-z": (2, -1.0)}
+_CHUNK_BYTES = 1 << 24
 
 
 def up_axis_rotation(up_axis: str) -> np.ndarray:
@@ -51,33 +60,96 @@ def source_transform(source: CloudSource) -> np.ndarray:
 
 def apply_transform(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     """Apply a (4, 4) homogeneous transform to (n, 3) points."""
-    return points @ matrix[:3, :3].T + matrix[:3, 3]
+    return transform_columns((points[:, 0], points[:, 1], points[:, 2]), matrix)
+
+
+def transform_columns(columns: Sequence[np.ndarray], matrix: np.ndarray) -> np.ndarray:
+    """(n, 3) float64 points from the file's x, y, z columns (any float/int dtype) through
+    the (4, 4) transform, column by column: a copy for a unit row, a sum of scaled
+    columns otherwise, never a temporary of the whole cloud."""
+    rotation, shift = np.asarray(matrix[:3, :3], float), np.asarray(matrix[:3, 3], float)
+    out = np.empty((len(columns[0]), 3))
+    scratch = None
+    for i in range(3):
+        col = out[:, i]
+        terms = np.flatnonzero(rotation[i])
+        if len(terms) == 1 and rotation[i, terms[0]] == 1.0:
+            col[...] = columns[terms[0]]
+        elif len(terms) == 1 and rotation[i, terms[0]] == -1.0:
+            np.negative(columns[terms[0]], out=col, dtype=np.float64)
+        else:
+            col[...] = 0.0
+            scratch = np.empty(len(out)) if scratch is None else scratch
+            for j in terms:
+                np.multiply(columns[j], np.float64(rotation[i, j]), out=scratch)
+                col += scratch
+        if shift[i] != 0.0:
+            col += shift[i]
+    return out
 
 
 def _read_open3d(path: Path) -> np.ndarray:
-    import open3d as o3d  # heavy import: only when a cloud is read
+    import open3d as o3d  # heavy import (its top level loads its drawing modules)
 
     cloud = o3d.io.read_point_cloud(str(path))
-    return np.asarray(cloud.points, dtype=float)
+    return np.asarray(cloud.points)
 
 
-def _read_las(path: Path) -> np.ndarray:
+def _read_las(path: Path, max_points: int) -> tuple[np.ndarray, ...]:
     try:
         import laspy
     except ImportError:
         raise InputError(f"{path}: LAS/LAZ needs the 'laspy' package (pip install "
                          "'uav-capture[las]'), or convert the cloud to PLY") from None
     try:
-        data = laspy.read(str(path))
+        with laspy.open(str(path)) as reader:
+            _check_budget(path, int(reader.header.point_count), max_points)
+            data = reader.read()
+    except InputError:
+        raise
     except Exception as error:  # laspy raises many types for a bad file
         raise InputError(f"{path}: cannot read as LAS/LAZ: {error}") from None
-    return np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)])
+    return np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)
+
+
+def _count_lines(path: Path) -> int:
+    """Lines of a text file (an upper bound on its points), read in 16 MB chunks."""
+    lines = 0
+    with path.open("rb") as handle:
+        while chunk := handle.read(_CHUNK_BYTES):
+            lines += chunk.count(b"\n")
+    return lines + 1
+
+
+def _check_budget(path: Path, count: int, max_points: int) -> None:
+    if count > max_points:
+        raise InputError(f"{path}: {count:,} points is over the memory budget of "
+                         f"max_points = {max_points:,} (cloud section of the config): "
+                         "thin the scan (e.g. a 2 cm voxel grid) or raise max_points")
+
+
+def _columns(path: Path, suffix: str, max_points: int) -> Sequence[np.ndarray]:
+    """The file's x, y, z columns, after the budget check."""
+    if suffix in LAS_SUFFIXES:
+        return _read_las(path, max_points)
+    if suffix in HEADER_SUFFIXES:
+        header = (read_ply_header if suffix == ".ply" else read_pcd_header)(path)
+        _check_budget(path, header.count, max_points)
+        if header.record is not None:
+            return map_xyz(path, header)
+    else:
+        _check_budget(path, _count_lines(path), max_points)
+    points = _read_open3d(path)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"{path}: not a point cloud (no x, y, z)")
+    return points[:, 0], points[:, 1], points[:, 2]
 
 
 def read_cloud(path: Path, source: CloudSource) -> np.ndarray:
     """The cloud at ``path`` as (n, 3) float64 meters in the z-up cloud frame.
 
-    Missing, unreadable, unsupported or empty files are an ``InputError`` naming the file.
+    Missing, unreadable, unsupported, empty or over-budget files are an ``InputError``
+    naming the file.
     """
     path = Path(path)
     if not path.exists():
@@ -85,21 +157,18 @@ def read_cloud(path: Path, source: CloudSource) -> np.ndarray:
     if not path.is_file():
         raise InputError(f"{path}: not a file")
     suffix = path.suffix.lower()
-    if suffix in OPEN3D_SUFFIXES:
-        try:
-            with path.open("rb") as handle:
-                handle.read(1)
-        except OSError as error:
-            raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
-        points = _read_open3d(path)
-    elif suffix in LAS_SUFFIXES:
-        points = _read_las(path)
-    else:
+    if suffix not in OPEN3D_SUFFIXES + LAS_SUFFIXES:
         raise InputError(f"{path}: unsupported cloud format '{suffix}' (use "
                          f"{', '.join(OPEN3D_SUFFIXES + LAS_SUFFIXES)})")
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InputError(f"{path}: not a point cloud (no x, y, z)")
-    points = points[np.isfinite(points).all(axis=1)]
+    try:
+        with path.open("rb") as handle:
+            handle.read(1)
+    except OSError as error:
+        raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
+    points = transform_columns(_columns(path, suffix, source.max_points),
+                               source_transform(source))
+    if not np.isfinite(points.sum()):  # one cheap pass; rows only when something is off
+        points = points[np.isfinite(points).all(axis=1)]
     if len(points) == 0:
         raise InputError(f"{path}: no points (empty or unreadable cloud)")
-    return np.ascontiguousarray(apply_transform(points, source_transform(source)))
+    return points

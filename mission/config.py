@@ -254,6 +254,9 @@ class CloudSource:
                                       "else (overrides up_axis)")
     demo_scene_seed: int | None = field(default=None, metadata=_spec(
         "int", lo=0, optional=True, doc="generate the demo scene here if the file is absent"))
+    max_points: int = whole("the memory budget: a cloud with more points is refused before "
+                            "it is read (plan-mission peaks near 125 B per point)", lo=1,
+                            default=12_000_000)
 
 
 @dataclass(frozen=True, slots=True)

@@ -60,7 +60,6 @@ def _main(argv: Sequence[str] | None) -> int:
     config = load_mission_config(args.config)
     from planner.output import plan_document, write_plan
     from planner.pipeline import plan_mission
-    from planner.plot import plot_plan
     from planner.report import print_summary
     from planner.tour import straight_line_path_m
     from planner.verify import verify_plan
@@ -81,6 +80,8 @@ def _main(argv: Sequence[str] | None) -> int:
     plot = None
     if args.plot:
         def plot(png: Path) -> None:
+            from planner.plot import plot_plan  # matplotlib loads only for --plot
+
             plot_plan(plan, points, png, verification.footprints_uv_m)
     written = write_plan(args.out, plan, document, args.dt if args.format == "padded" else
                          None, plot)

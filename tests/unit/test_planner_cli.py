@@ -60,6 +60,10 @@ def test_bad_inputs(tmp_path, capsys):
     junk = tmp_path / "junk.ply"
     junk.write_bytes(b"not a cloud at all")
     assert "junk.ply" in _bad(tmp_path, capsys, ["--config", str(good), "--cloud", str(junk)])
+    budget = write_config(tmp_path / "budget", cloud, (-0.2, -0.1, 0.9), (8.2, 0.1, 7.1),
+                          planner={"start_m": [4.0, 8.0, 2.0]}, cloud_extra={"max_points": 1000})
+    assert "over the memory budget of max_points = 1,000" in _bad(tmp_path, capsys,
+                                                                  ["--config", str(budget)])
     empty = write_config(tmp_path / "empty", cloud, (50, 50, 50), (51, 51, 51),
                          planner={"start_m": [4.0, 8.0, 2.0]})
     assert "no points inside the box" in _bad(tmp_path, capsys, ["--config", str(empty)])
