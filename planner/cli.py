@@ -61,7 +61,6 @@ def _main(argv: Sequence[str] | None) -> int:
     from mission.checks import check_tolerances
     from planner.output import mission_path, plan_document, write_plan
     from planner.pipeline import plan_mission
-    from planner.plot import plot_plan
     from planner.report import print_summary
     from planner.tour import straight_line_path_m
     from planner.verify import verify_plan
@@ -82,6 +81,8 @@ def _main(argv: Sequence[str] | None) -> int:
     plot = None
     if args.plot:
         def plot(png: Path) -> None:
+            from planner.plot import plot_plan  # matplotlib loads only for --plot
+
             plot_plan(plan, points, png, verification.footprints_uv_m)
     written = write_plan(args.out, plan, document, args.dt if args.format == "padded" else
                          None, plot)
@@ -90,7 +91,7 @@ def _main(argv: Sequence[str] | None) -> int:
     for finding in check_tolerances(mission_path(plan), config.vehicle):
         print(f"{PROG}: warning: {finding.message}", file=sys.stderr)
     if not verification.passed:
-        print(f"{PROG}: verification failed: {'; '.join(verification.failures[:5])}",
+        print(f"{PROG}: verification failed: {'; '.join(map(str, verification.failures[:5]))}",
               file=sys.stderr)
         return EXIT_REFUSED
     return EXIT_OK
