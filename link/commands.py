@@ -20,6 +20,10 @@ from link.telemetry import VehicleClockEstimate
 Params = tuple[float, float, float, float, float, float, float]
 # After IN_PROGRESS, wait this many times the normal ack timeout (MAVSDK: 0.5 s -> 3 s).
 _IN_PROGRESS_FACTOR = 6.0
+_IN_PROGRESS_ROUNDS = 5.0
+"""IN_PROGRESS acks extend the wait for the final answer to at most this many times
+``timeout_s * _IN_PROGRESS_FACTOR`` in all (a vehicle repeating IN_PROGRESS for ever
+must not hang the flight); then it is a LinkTimeout."""
 
 
 def params(*values: float) -> Params:
@@ -111,9 +115,18 @@ class Commander:
         while True:
             self._link.send_command(component_id, command, values, confirmation)
             ack = self._take_ack(command, component_id, timeout_s, poll)
-            while ack is not None and ack.result is wire.Result.IN_PROGRESS:
-                ack = self._take_ack(command, component_id, timeout_s * _IN_PROGRESS_FACTOR,
-                                     poll)
+            if ack is not None and ack.result is wire.Result.IN_PROGRESS:
+                # a vehicle may report progress for ever: the whole wait has a deadline
+                overall = self._clock.deadline(timeout_s * _IN_PROGRESS_FACTOR
+                                               * _IN_PROGRESS_ROUNDS)
+                while ack is not None and ack.result is wire.Result.IN_PROGRESS:
+                    if overall.expired():
+                        self.log.append((self._clock.now_s(), command, "in_progress"))
+                        raise LinkTimeout(f"{command.name} still in progress after "
+                                          f"{overall.timeout_s:g} s", command)
+                    ack = self._take_ack(command, component_id,
+                                         min(timeout_s * _IN_PROGRESS_FACTOR,
+                                             max(overall.remaining_s(), 1e-3)), poll)
             if ack is None:
                 if attempt >= retries:
                     self.log.append((self._clock.now_s(), command, "timeout"))

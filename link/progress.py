@@ -91,8 +91,11 @@ def summary_table(result: FlightResult) -> Table:
     table.caption = (f"{done}/{todo} captures confirmed"
                      + (f" ({result.skipped_captures} done earlier)"
                         if result.skipped_captures else "")
-                     + f"; flight time {result.flight_time_s:.1f} s; vehicle "
-                     f"{result.vehicle_left}")
+                     + f"; flight time {result.flight_time_s:.1f} s"
+                     + ("" if result.max_cross_track_m is None else
+                        f"; max cross-track {result.max_cross_track_m:.2f} m"
+                        + (f" ({result.track_holds} holds)" if result.track_holds else ""))
+                     + f"; vehicle {result.vehicle_left}")
     return table
 
 

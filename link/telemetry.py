@@ -28,6 +28,7 @@ _CLOCK_WINDOW_S = 3.0
 _CLOCK_MIN_SPAN_S = 0.3
 _CLOCK_FIRST_SPAN_S = 0.02  # a rough first rate, refined as samples come
 _MIN_RATE, _MAX_RATE = 0.01, 1000.0  # speed-ups beyond these are a broken clock
+_CLOCK_REFRESH_S = 0.1  # wall s between full passes over the window for the offset
 # A wait never ends sooner than this in wall time: no process answers faster than the
 # operating system schedules it, whatever the simulator's speed-up.
 MIN_WALL_WAIT_S = 0.05
@@ -41,6 +42,14 @@ STREAM_RATES_HZ: dict[wire.Stream, float] = {
     wire.Stream.SYS_STATUS: 2.0,
     wire.Stream.BATTERY_STATUS: 1.0,
 }
+# What PX4's onboard link (14540 + N) streams unasked at 30-50 Hz and the client never
+# reads: turned off for this link (interval -1), as 60 % of the messages parsed (PX4 SIH:
+# 39 s of client CPU in a 707 s flight) were these.
+UNUSED_STREAMS: tuple[wire.Stream, ...] = (
+    wire.Stream.HIGHRES_IMU, wire.Stream.ATTITUDE_QUATERNION, wire.Stream.GLOBAL_POSITION,
+    wire.Stream.ODOMETRY, wire.Stream.ALTITUDE, wire.Stream.DISTANCE_SENSOR,
+    wire.Stream.ATTITUDE_TARGET, wire.Stream.POSITION_TARGET, wire.Stream.SERVO_OUTPUT,
+    wire.Stream.VFR_HUD, wire.Stream.GPS_RAW)
 # Silences longer than this (vehicle s) are remembered for recent_gap_s.
 _GAP_RECORD_S = 0.2
 # The plot's flown track keeps one pose per this many vehicle seconds.
@@ -58,6 +67,7 @@ class VehicleClockEstimate:
         self._wall_zero = time.monotonic()
         self._last_s = 0.0
         self._settled = False
+        self._refreshed_s = -float("inf")  # wall s of the last full offset pass
 
     def sample(self, time_boot_s: float, wall_s: float | None = None) -> None:
         """Record that the vehicle said ``time_boot_s`` (received at ``wall_s``)."""
@@ -66,16 +76,26 @@ class VehicleClockEstimate:
             if self._samples and time_boot_s < self._samples[-1][1] - 1.0:
                 self._samples.clear()  # the vehicle rebooted
                 self._last_s = 0.0
+                self._refreshed_s = -float("inf")
             self._samples.append((wall_s, time_boot_s))
             while self._samples and wall_s - self._samples[0][0] > _CLOCK_WINDOW_S:
                 self._samples.popleft()
+            if self._offset_s is None:
+                self._last_s = 0.0  # from the wall's stand-in to the vehicle's clock
+            # Rate and offset from the whole window only every _CLOCK_REFRESH_S once the
+            # rate has settled (a pass over hundreds of samples per message was the
+            # client's costliest line); in between, with the rate held, the new sample
+            # can only lower the delay: vehicle time = rate * wall + offset stays one line.
+            if (self._offset_s is not None and self._settled
+                    and wall_s - self._refreshed_s < _CLOCK_REFRESH_S):
+                self._offset_s = max(self._offset_s, time_boot_s - self._rate * wall_s)
+                return
+            self._refreshed_s = wall_s
             first_wall, first_boot = self._samples[0]
             span = wall_s - first_wall
             if span >= _CLOCK_FIRST_SPAN_S and time_boot_s > first_boot:
                 self._rate = min(_MAX_RATE, max(_MIN_RATE, (time_boot_s - first_boot) / span))
                 self._settled = self._settled or span >= _CLOCK_MIN_SPAN_S
-            if self._offset_s is None:
-                self._last_s = 0.0  # from the wall's stand-in to the vehicle's clock
             # the least delayed sample of the window gives the offset
             self._offset_s = max(b - self._rate * w for w, b in self._samples)
 
@@ -109,9 +129,10 @@ class VehicleClockEstimate:
         """Wall seconds that ``vehicle_s`` of the vehicle's clock take now."""
         return vehicle_s / self._rate if self._rate > 0 else vehicle_s
 
-    def deadline(self, timeout_s: float) -> Deadline:
-        """A deadline ``timeout_s`` vehicle seconds from now."""
-        return Deadline(self, timeout_s)
+    def deadline(self, timeout_s: float, wall_floor: bool = True) -> Deadline:
+        """A deadline ``timeout_s`` vehicle seconds from now (``wall_floor``: and at least
+        MIN_WALL_WAIT_S of wall time, for waits on an answer)."""
+        return Deadline(self, timeout_s, wall_floor)
 
     def sleep(self, vehicle_s: float) -> None:
         """Sleep ``vehicle_s`` of the vehicle's clock."""
@@ -123,11 +144,13 @@ class VehicleClockEstimate:
 class Deadline:
     """A point on the vehicle's clock (and at least ``MIN_WALL_WAIT_S`` of wall time)."""
 
-    def __init__(self, clock: VehicleClockEstimate, timeout_s: float) -> None:
+    def __init__(self, clock: VehicleClockEstimate, timeout_s: float,
+                 wall_floor: bool = True) -> None:
         self.clock = clock
         self.timeout_s = timeout_s
         self.at_s = clock.now_s() + timeout_s
-        self._wall_floor = time.monotonic() + min(MIN_WALL_WAIT_S, timeout_s)
+        floor = min(MIN_WALL_WAIT_S, timeout_s) if wall_floor else 0.0
+        self._wall_floor = time.monotonic() + floor
 
     def remaining_s(self) -> float:
         """Vehicle seconds left (0 when expired)."""
@@ -342,13 +365,16 @@ class Telemetry:
                     if (now - ended) * rate <= within_s), default=0.0)
 
     def wait_for(self, predicate: Callable[[VehicleState], bool], timeout_s: float,
-                 poll: Callable[[], None] | None = None) -> VehicleState | None:
+                 poll: Callable[[], None] | None = None, wall_floor: bool = True
+                 ) -> VehicleState | None:
         """The first state satisfying ``predicate`` within ``timeout_s`` vehicle seconds.
 
         Returns ``None`` on timeout. ``poll`` (if given) runs between checks, in the
-        caller's thread; it may raise to end the wait early.
+        caller's thread; it may raise to end the wait early. ``wall_floor`` False: a
+        pause, not a wait for an answer, so no MIN_WALL_WAIT_S floor (at 100x the floor
+        made every 1 s hover last 5 s).
         """
-        deadline = self.clock.deadline(timeout_s)
+        deadline = self.clock.deadline(timeout_s, wall_floor)
         while True:
             with self._cond:
                 state = self._state
