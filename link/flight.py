@@ -130,6 +130,7 @@ class MissingCapture:
     index: int
     row: int
     reason: str
+    unconfirmed: bool = False  # triggered and acked: the camera may hold the image
 
 
 @dataclass(frozen=True, slots=True)
@@ -854,10 +855,13 @@ class Flight:
     def _second_chances(self) -> None:
         """Before going home, revisit the captures still missing, ``capture_passes``
         times: back along the path's own rows (no unplanned segment) to the farthest
-        one, photographing each on the way. The flight is the expensive part."""
+        one, photographing each on the way. The flight is the expensive part. A capture
+        whose trigger was acked but never confirmed is not retaken (the camera may hold
+        that image; one image per capture, docs/reliability.md)."""
         here = self._reached_row
         for attempt in range(self.vehicle.capture_passes):
-            missing = sorted({m.row for m in self._missing})
+            # an unconfirmed one may be on the camera already: a retake could double it
+            missing = sorted({m.row for m in self._missing if not m.unconfirmed})
             if not missing:
                 return
             far = missing[0] if missing[0] <= here else missing[-1]
@@ -1013,7 +1017,7 @@ class Flight:
 
     def _record_missing(self, k: int, row_index: int, reason: str,
                         unconfirmed: bool = False) -> None:
-        self._missing.append(MissingCapture(k, row_index, reason))
+        self._missing.append(MissingCapture(k, row_index, reason, unconfirmed))
         self.log.event("capture_missing", index=k, row=row_index, reason=reason,
                        unconfirmed=unconfirmed, time_s=self.clock.now_s())
         self._note(f"capture {k + 1} (row {row_index}) missing: {reason}", 4)

@@ -13,6 +13,7 @@ from mission.frames import Alignment, CloudPose
 from mission.path import read_path_csv
 from tests.integration.faults_support import (
     SMALL_PATH,
+    SMALL_PATH_CAPTURE_ROWS,
     assert_each_capture_once,
     assert_landed_disarmed,
     assert_no_image_twice,
@@ -40,7 +41,8 @@ def _planned_ned(row_index: int):
 def test_camera_that_always_fails_is_retried_at_the_pose_then_missing(tmp_path: Path):
     """Every shot fails (p = 1: failed or confirmation lost). Failed shots are retried at
     the same pose; a lost confirmation is recovered by index, never re-shot."""
-    config = vehicle_config(tmp_path, capture_retries=2, on_missing_capture="continue")
+    config = vehicle_config(tmp_path, capture_retries=2, on_missing_capture="continue",
+                            capture_passes=0)  # in-place retries only (second chances: below)
     done, log_dir = fly(tmp_path, *dry("--camera-fail", "1.0", seed=5), config=config)
     records = flight_records(log_dir)
     sim = sim_log(log_dir)
@@ -74,7 +76,8 @@ def test_missing_capture_continues_or_aborts_per_config(tmp_path: Path):
     for policy in ("continue", "abort"):
         sub = tmp_path / policy
         sub.mkdir()
-        config = vehicle_config(sub, capture_retries=0, on_missing_capture=policy)
+        config = vehicle_config(sub, capture_retries=0, on_missing_capture=policy,
+                                capture_passes=0)
         done, log_dir = fly(sub, *dry("--camera-fail", "1.0", seed=2), config=config)
         results[policy] = (done, flight_records(log_dir), sim_log(log_dir))
     done, records, sim = results["continue"]
@@ -93,6 +96,33 @@ def test_missing_capture_continues_or_aborts_per_config(tmp_path: Path):
     waypoints = {r["row"] for r in records if r["event"] == "waypoint"}
     assert max(waypoints) == first_missing, "abort: nothing flown after the missing one"
     assert_landed_disarmed(sim)
+
+
+def test_missing_captures_get_a_second_chance_before_home(tmp_path: Path):
+    """No retries at the pose, half the shots failing: what is still missing after the
+    rows is flown to again along the path and retaken; a row is logged captured once,
+    and the camera holds one image per logged capture."""
+    outcomes = {}
+    for passes in (0, 2):
+        sub = tmp_path / f"passes{passes}"
+        sub.mkdir()
+        config = vehicle_config(sub, capture_retries=0, capture_passes=passes)
+        done, log_dir = fly(sub, *dry("--camera-fail", "0.5", seed=1), config=config)
+        records = flight_records(log_dir)
+        sim = sim_log(log_dir)
+        assert_no_image_twice(sim, records)
+        assert_landed_disarmed(sim)
+        outcomes[passes] = (records, {r["row"] for r in logged_captures(records)})
+    records, first = outcomes[0]
+    assert len(first) < 4, "seed 1 at p = 0.5 misses some capture in one pass"
+    records, second = outcomes[2]
+    revisits = [r for r in records if r["event"] == "revisit"]
+    assert revisits and revisits[0]["rows"] == sorted(set(SMALL_PATH_CAPTURE_ROWS) - first)
+    assert len(second) > len(first), "a second chance took a missing one"
+    assert_each_capture_once(records, rows=sorted(second))
+    # the revisit flew back along the path's own rows only: every waypoint is a row
+    order = [r["row"] for r in records if r["event"] == "waypoint"]
+    assert all(abs(a - b) <= 1 for a, b in zip(order, order[1:], strict=False))
 
 
 @pytest.mark.slow  # flaky: deselected from `make test`, run with `pytest -m slow` (below)
