@@ -58,7 +58,9 @@ from mission.trajectory import SegmentMotion, plan_timing, segment_motion
 PRESTREAM_S = 1.0
 """Setpoints stream this long (>= 20 samples at 20 Hz) before OFFBOARD is requested."""
 MODE_CONFIRM_S = 3.0
-"""The heartbeat must show a commanded mode within this (MAVSDK's offboard rule)."""
+"""The heartbeat must show a commanded mode within this (MAVSDK's offboard rule)..."""
+MODE_TRIES = 3
+"""...else the mode is commanded again, this many times in all."""
 CAMERA_DISCOVERY_S = 2.0
 """Listen this long after connecting for a camera component's heartbeat."""
 HOLD_SETTLE_S = 5.0
@@ -675,13 +677,21 @@ class Flight:
         return "; ".join(dict.fromkeys(self._texts[-3:]))
 
     def _set_mode(self, name: str) -> None:
+        """Command mode ``name`` and see it in the heartbeat; an accepted change the
+        heartbeat does not show is commanded again (MODE_TRIES in all): after an outage
+        on a lossy, loaded link the vehicle's 1 Hz heartbeat or its switch can lag, and
+        that ended flights `refused` (docs/reliability.md, the open problem)."""
         flavour = self._flavour
-        state = self.telemetry.state()
-        flavour.set_mode(self.commander, name, state.armed)
-        got = self._wait(lambda s: flavour.in_mode(s.custom_mode, name), MODE_CONFIRM_S)
-        if got is None:
-            raise _Abort(Outcome.REFUSED, f"the vehicle accepted {name} but its heartbeat "
-                                          f"does not show it after {MODE_CONFIRM_S:g} s")
+        for attempt in range(MODE_TRIES):
+            flavour.set_mode(self.commander, name, self.telemetry.state().armed)
+            got = self._wait(lambda s: flavour.in_mode(s.custom_mode, name), MODE_CONFIRM_S)
+            if got is not None:
+                return
+            self.log.event("mode_not_shown", mode=name, attempt=attempt + 1,
+                           time_s=self.clock.now_s())
+        raise _Abort(Outcome.REFUSED, f"the vehicle accepted {name} but its heartbeat "
+                                      f"does not show it after {MODE_TRIES} tries of "
+                                      f"{MODE_CONFIRM_S:g} s")
 
     def _take_off(self) -> None:
         v = self.vehicle

@@ -125,7 +125,6 @@ def test_missing_captures_get_a_second_chance_before_home(tmp_path: Path):
     assert all(abs(a - b) <= 1 for a, b in zip(order, order[1:], strict=False))
 
 
-@pytest.mark.slow  # flaky: deselected from `make test`, run with `pytest -m slow` (below)
 @pytest.mark.parametrize("seed", [3, 8])
 def test_lost_confirmations_and_outages_never_double_a_photo(tmp_path: Path, seed: int):
     """Confirmations lost by the camera (p = 0.5) and two 2.5 s link outages across the
@@ -137,7 +136,9 @@ def test_lost_confirmations_and_outages_never_double_a_photo(tmp_path: Path, see
     sim = sim_log(log_dir)
     assert done.returncode in (0, 1), done.stderr
     assert_no_image_twice(sim, records)
-    missing = {r["row"] for r in records if r["event"] == "capture_missing"}
+    # missing at the end: a row missed once may have been retaken (second chances)
+    missing = ({r["row"] for r in records if r["event"] == "capture_missing"}
+               - {r["row"] for r in logged_captures(records)})
     assert_each_capture_once(records, rows=[r for r in (1, 2, 3, 4) if r not in missing])
     assert_landed_disarmed(sim)
     if done.returncode == 0:
