@@ -125,8 +125,7 @@ class Commander:
                         raise LinkTimeout(f"{command.name} still in progress after "
                                           f"{overall.timeout_s:g} s", command)
                     ack = self._take_ack(command, component_id,
-                                         min(timeout_s * _IN_PROGRESS_FACTOR,
-                                             max(overall.remaining_s(), 1e-3)), poll)
+                                         timeout_s * _IN_PROGRESS_FACTOR, poll)
             if ack is None:
                 if attempt >= retries:
                     self.log.append((self._clock.now_s(), command, "timeout"))

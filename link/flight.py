@@ -125,14 +125,23 @@ class CaptureRecord:
     tolerance_m: float | None = None  # the error this capture was allowed
 
 
+class MissReason(enum.Enum):
+    """Why a capture is missing (``MissingCapture.detail`` has the numbers)."""
+
+    OUT_OF_TOLERANCE = "out_of_tolerance"  # no moment of the window within its tolerance
+    NO_POSITION = "no_position"  # no position from the vehicle during the window
+    NOT_CONFIRMED = "not_confirmed"  # the camera failed or never confirmed the image
+
+
 @dataclass(frozen=True, slots=True)
 class MissingCapture:
     """A capture that could not be taken."""
 
     index: int
     row: int
-    reason: str
+    reason: str  # one line for people: the kind and its numbers
     unconfirmed: bool = False  # triggered and acked: the camera may hold the image
+    kind: MissReason = MissReason.NOT_CONFIRMED
 
 
 @dataclass(frozen=True, slots=True)
@@ -983,13 +992,15 @@ class Flight:
         policy = self._policy(row)
         state, chooser = self._choose_moment(target, policy)
         if state is None:
+            kind = MissReason.OUT_OF_TOLERANCE
             if chooser.samples == 0:
+                kind = MissReason.NO_POSITION
                 reason = f"no position from the vehicle during the {policy.window_s:g} s window"
             else:
                 reason = (f"never within the tolerance of {policy.tolerance_m:.2f} m (yaw within "
                           f"{math.degrees(policy.max_yaw_rad):.1f} deg) during the "
                           f"{policy.window_s:g} s window; best {chooser.lowest_m:.2f} m")
-            self._record_missing(k, row_index, reason)
+            self._record_missing(k, row_index, reason, kind=kind)
             return
         sample = self._sample(target, state)
         # a link loss inside raises _LinkLost; the retry at this row continues the same
@@ -1026,10 +1037,11 @@ class Flight:
                        sequence=result.sequence)
 
     def _record_missing(self, k: int, row_index: int, reason: str,
-                        unconfirmed: bool = False) -> None:
-        self._missing.append(MissingCapture(k, row_index, reason, unconfirmed))
-        self.log.event("capture_missing", index=k, row=row_index, reason=reason,
-                       unconfirmed=unconfirmed, time_s=self.clock.now_s())
+                        unconfirmed: bool = False,
+                        kind: MissReason = MissReason.NOT_CONFIRMED) -> None:
+        self._missing.append(MissingCapture(k, row_index, reason, unconfirmed, kind))
+        self.log.event("capture_missing", index=k, row=row_index, kind=kind.value,
+                       reason=reason, unconfirmed=unconfirmed, time_s=self.clock.now_s())
         self._note(f"capture {k + 1} (row {row_index}) missing: {reason}", 4)
         if self.vehicle.on_missing_capture == "abort":
             raise _Abort(Outcome.INCOMPLETE, f"capture {k + 1} (row {row_index}) missing "
