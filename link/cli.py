@@ -250,9 +250,10 @@ class _Refused(Exception):
 
 def _main(argv: Sequence[str] | None) -> int:
     args = _parser().parse_args(argv)
-    from link.flight import Flight, FlightOptions, Outcome, path_digest
+    from link.flight import Flight
     from link.flight_log import done_capture_rows, read_records
     from link.progress import LiveProgress, plain_console, print_summary
+    from link.results import FlightOptions, Outcome, path_digest
 
     console = plain_console()
     vehicle = load_vehicle_or_mission(args.config)

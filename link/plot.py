@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from link.flight import FlightResult  # noqa: E402
+from link.results import FlightResult  # noqa: E402
 from mission.path import MissionPath  # noqa: E402
 
 
