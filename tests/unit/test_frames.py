@@ -128,3 +128,15 @@ def test_round_trip_ned_cloud_ned(n, e, d, yaw, heading) -> None:
     again = align.to_ned(align.to_cloud(NedSetpoint(n, e, d, yaw)))
     assert _ned(again)[:3] == pytest.approx((n, e, d), abs=1e-7)
     assert _same_angle(again.yaw_rad, yaw)
+
+
+def test_vector_to_ned_turns_with_the_heading() -> None:
+    # heading 0: cloud x east, y north, z up -> (north, east, down) = (y, x, -z)
+    assert Alignment((0.0, 0.0, 0.0)).vector_to_ned((1.0, 2.0, 3.0)) == (2.0, 1.0, -3.0)
+    # heading 90 deg (east is 90 deg counter-clockwise from cloud +x): +x points south
+    align = Alignment((5.0, 5.0, 0.0), math.pi / 2)
+    n, e, d = align.vector_to_ned((1.0, 0.0, 0.0))
+    assert (round(n, 12), round(e, 12), d) == (-1.0, 0.0, -0.0)
+    # the same as the difference of two converted points
+    a, b = align.to_ned(CloudPose(5.0, 5.0, 0.0, 0.0)), align.to_ned(CloudPose(6.0, 5.0, 0.0, 0.0))
+    assert (b.north_m - a.north_m, b.east_m - a.east_m) == pytest.approx((n, e))

@@ -173,3 +173,12 @@ def test_sample_round_trips_through_the_padded_format() -> None:
 def test_sample_rejects_bad_dt() -> None:
     with pytest.raises(ValueError):
         sample(MISSION, LIMITS, 0.0)
+
+
+def test_acceleration_follows_the_trapezoid() -> None:
+    # 6 m along x at 1.5 m/s cruise, 1 m/s2: accelerate 1.5 s, cruise, decelerate 1.5 s
+    motion = segment_motion(row(0, 0, 2), row(6, 0, 2), LIMITS)
+    assert motion.acceleration(0.5) == pytest.approx((1.0, 0.0, 0.0))
+    assert motion.acceleration(motion.duration_s / 2) == pytest.approx((0.0, 0.0, 0.0))
+    assert motion.acceleration(motion.duration_s - 0.5) == pytest.approx((-1.0, 0.0, 0.0))
+    assert motion.acceleration(-1.0) == (0.0, 0.0, 0.0)
