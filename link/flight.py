@@ -8,7 +8,8 @@ Sequence (issue 5; notes sections 1, 2, 8, 9):
    bind to its system and components, tell PX4 from ArduPilot by ``autopilot``.
 2. Ask for telemetry with SET_MESSAGE_INTERVAL; wait for the local position.
 3. Pre-flight: the mission's duration against ``battery_budget_s``, the battery above
-   ``battery_min_percent``, a valid position estimate (STATUSTEXT reasons reported).
+   ``battery_min_percent``, a valid position estimate (STATUSTEXT reasons reported),
+   a camera that can take and confirm a photograph (``link.camera_check``).
 4. Take off to the first row.
    - PX4: stream setpoints at the take-off point, switch to OFFBOARD, arm, then climb
      by moving the setpoint. This keeps one mode for the whole flight, the climb obeys
@@ -17,9 +18,12 @@ Sequence (issue 5; notes sections 1, 2, 8, 9):
      It is also what PX4's own offboard examples do (stream, switch, arm).
    - ArduPilot: GUIDED, arm, NAV_TAKEOFF to the first row's height (a position target
      would replace the takeoff), then stream setpoints from the reached pose.
-5. Fly the rows: the setpoint moves along each segment (``mission.trajectory``); at a
-   capture row wait until settled (position, speed and yaw from telemetry), hover
-   ``hold_s``, trigger, confirm, log, continue.
+5. Fly the rows: the setpoint moves along each segment (``mission.trajectory``, with
+   feed-forward as configured), the cross-track error is tracked (``link.tracking``)
+   and the next segment waits for the arrival; at a capture row hover ``hold_s``,
+   trigger at the best moment of the capture window (``link.capture_policy``),
+   confirm, log, continue. Then the captures still missing get second chances, back
+   along the path's rows.
 6. Return to the start and land (or hover there: ``end_action``).
 
 On a failure the vehicle is left in a safe state: holding and then landing when in

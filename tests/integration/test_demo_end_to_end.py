@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from mission.config import load_mission_config
+from mission.path import read_path_csv
 from tests.integration.test_fly_mission import _assert_captures_on_pose
 
 pytestmark = pytest.mark.integration
@@ -47,8 +48,14 @@ def test_demo_plan_verifies_and_covers_the_windows(demo_plan: Path):
     assert verification["coverage"] >= 0.995
     assert not plan["rejected"]
     rows = (demo_plan / "path.csv").read_text().splitlines()
-    assert rows[0] == "x,y,z,yaw,hold_s,capture"
-    assert sum(line.endswith(",1") for line in rows[1:]) == len(plan["poses"])
+    assert rows[0] == "x,y,z,yaw,hold_s,capture,tolerance_m"
+    path = read_path_csv(demo_plan / "path.csv")
+    assert len(path.captures) == len(plan["poses"])
+    # every capture carries its tolerance: the P7 / clearance margin, never above P7
+    p7 = sorted(p["margins"]["P7"] for p in plan["poses"])
+    tolerances = sorted(path.rows[i].tolerance_m for i in path.captures)
+    assert all(t is not None and 0 < t for t in tolerances)
+    assert all(t <= m + 1e-4 for t, m in zip(tolerances, p7, strict=True))
 
 
 def test_check_mission_finds_the_demo_plan_fit_to_fly(demo_plan: Path):
