@@ -1,6 +1,7 @@
 """Measure what the real SITLs do, the behaviour sim-vehicle imitates (docs/simulator.md).
 
     PYTHONPATH=$PWD python benchmarks/measure_sitl.py ardupilot px4
+    PYTHONPATH=$PWD python benchmarks/measure_sitl.py --stub ardupilot px4   # sim-vehicle
 
 For each autopilot: boot to armable, the stream rates it sends unasked, the camera
 parameters and the answers to the camera commands with and without a camera, then one
@@ -21,90 +22,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pymavlink import mavutil  # noqa: E402
-
-from tests.integration.sitl import Sitl, running_sitl  # noqa: E402
+from tests.integration.sitl import running_sitl, running_stub  # noqa: E402
+from tests.integration.sitl_probe import Probe, camera_answers  # noqa: E402
 
 EARTH_RADIUS_M = 6_378_137.0
-MASK_POS_YAW = 2552
 TRUTH = {"ardupilot": 164, "px4": 115}  # SIMSTATE, HIL_STATE_QUATERNION (ground truth)
-CAMERA_PARAMS = {"ardupilot": ("CAM1_TYPE",), "px4": ("TRIG_MODE", "TRIG_INTERFACE")}
-
-
-class Probe:
-    """A plain GCS socket on the SITL's client port; times on the vehicle's clock."""
-
-    def __init__(self, sitl: Sitl) -> None:
-        self.sitl = sitl
-        self.m = mavutil.mavlink_connection(sitl.link, source_system=255, source_component=190,
-                                            dialect="ardupilotmega")
-        self.sysid = sitl.system_id
-        self.boot_ms = 0
-        self.log: list[tuple[float, object]] = []  # (vehicle s, message) of interest
-        self.setpoint: tuple[float, float, float] | None = None
-        self._next_hb = 0.0
-        self._next_sp = 0.0
-
-    def pump(self, wall_s: float) -> None:
-        """Receive for wall_s, sending GCS heartbeats and the current setpoint (20 Hz sim)."""
-        end = time.monotonic() + wall_s
-        while time.monotonic() < end:
-            now = time.monotonic()
-            if now >= self._next_hb:
-                self.m.mav.heartbeat_send(6, 8, 0, 0, 0)
-                self._next_hb = now + self.sitl.wall_s(1.0)
-            if self.setpoint is not None and now >= self._next_sp:
-                n, e, d = self.setpoint
-                self.m.mav.set_position_target_local_ned_send(
-                    self.boot_ms, self.sysid, 1, 1, MASK_POS_YAW, n, e, d, 0, 0, 0, 0, 0, 0,
-                    0.0, 0)
-                self._next_sp = now + self.sitl.wall_s(0.05)
-            msg = self.m.recv_match(blocking=True, timeout=0.01)
-            if msg is None or msg.get_type() == "BAD_DATA":
-                continue
-            if hasattr(msg, "time_boot_ms") and msg.get_srcComponent() == 1:
-                self.boot_ms = max(self.boot_ms, int(msg.time_boot_ms))
-            self.log.append((self.boot_ms / 1000.0, msg))
-
-    def sim_wait(self, sim_s: float) -> None:
-        """Pump until the vehicle's clock advanced sim_s."""
-        end = self.boot_ms / 1000.0 + sim_s
-        while self.boot_ms / 1000.0 < end:
-            self.pump(0.05)
-
-    def command(self, command: int, *params: float, component: int = 1):
-        """COMMAND_LONG (unused params 0, never NaN) and its ack within 2 sim s, or None."""
-        p = [*params, *[0.0] * (7 - len(params))]
-        start = len(self.log)
-        self.m.mav.command_long_send(self.sysid, component, command, 0, *p)
-        end = self.boot_ms / 1000.0 + 2.0
-        while self.boot_ms / 1000.0 < end:
-            self.pump(0.05)
-            for _, msg in self.log[start:]:
-                if msg.get_type() == "COMMAND_ACK" and msg.command == command:
-                    return msg.result
-        return None
-
-    def interval(self, message_id: int, hz: float) -> None:
-        """SET_MESSAGE_INTERVAL."""
-        self.command(511, message_id, 1e6 / hz)
-
-    def param(self, name: str) -> float | None:
-        """PARAM_REQUEST_READ by name; the value as the autopilot encodes it."""
-        start = len(self.log)
-        self.m.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
-        self.pump(self.sitl.wall_s(2.0))
-        for _, msg in self.log[start:]:
-            if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
-                if msg.param_type <= 6 and self.sitl.autopilot == "px4":  # byte-wise int
-                    import struct
-                    return struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
-                return msg.param_value
-        return None
-
-    def since(self, t_s: float, kind: str) -> list[tuple[float, object]]:
-        """Logged messages of `kind` from compid 1 after vehicle time t_s."""
-        return [(t, m) for t, m in self.log if t >= t_s and m.get_type() == kind]
 
 
 def rates(probe: Probe, window_s: float) -> dict[str, float]:
@@ -117,25 +39,19 @@ def rates(probe: Probe, window_s: float) -> dict[str, float]:
     return {k: round(v / window_s, 1) for k, v in sorted(counts.items())}
 
 
-def camera_answers(probe: Probe) -> dict[str, object]:
-    """Acks of the two camera commands and what confirms them within 3 sim s."""
-    out: dict[str, object] = {p: probe.param(p) for p in CAMERA_PARAMS[probe.sitl.autopilot]}
-    t0 = probe.boot_ms / 1000.0
-    out["IMAGE_START_CAPTURE"] = probe.command(2000, 0, 0, 1, 0)
-    out["DO_DIGICAM_CONTROL"] = probe.command(203, 0, 0, 0, 0, 1, 0, 0)
-    probe.sim_wait(3.0)
-    kinds = {m.get_type() for _, m in probe.log[-2000:] if _ >= t0}
-    out["confirmations"] = sorted(kinds & {"CAMERA_IMAGE_CAPTURED", "CAMERA_FEEDBACK"})
-    return out
-
-
 def local_xyz(probe: Probe, t0: float, t1: float) -> list[tuple[float, float, float, float]]:
     """(t, n, e, d) of LOCAL_POSITION_NED in [t0, t1]."""
     return [(t, m.x, m.y, m.z) for t, m in probe.since(t0, "LOCAL_POSITION_NED") if t <= t1]
 
 
 def truth_xyz(probe: Probe, t0: float, t1: float) -> list[tuple[float, float, float]]:
-    """(t, n, e) of the simulator's ground truth in [t0, t1], metres from its first sample."""
+    """(t, n, e) of the simulator's ground truth in [t0, t1], metres from its first sample
+    (sim-vehicle: its state log's true pose)."""
+    state_log = getattr(probe.sitl, "state_log", None)
+    if state_log is not None:
+        rows = [json.loads(line) for line in Path(state_log).read_text().splitlines()]
+        return [(r["t_s"], r["north_m"], r["east_m"]) for r in rows
+                if r.get("kind") == "state" and t0 <= r["t_s"] <= t1]
     kind = "SIMSTATE" if probe.sitl.autopilot == "ardupilot" else "HIL_STATE_QUATERNION"
     rows = [(t, m) for t, m in probe.since(t0, kind) if t <= t1]
     if not rows:
@@ -226,6 +142,11 @@ def fly(probe: Probe) -> dict[str, object]:
     for message_id, hz in ((32, 10), (193, 2), (230, 2), (24, 2), (TRUTH[ap], 10)):
         probe.interval(message_id, hz)
     probe.sim_wait(1.0)
+    for _ in range(90):  # sim-vehicle --like-real: the estimate comes as late as the real one
+        if probe.since(probe.boot_ms / 1000.0 - 1.0, "LOCAL_POSITION_NED"):
+            break
+        probe.sim_wait(1.0)
+    probe.sim_wait(2.0)
     pos = probe.since(0, "LOCAL_POSITION_NED")[-1][1]
     n0, e0, d_ground = pos.x, pos.y, pos.z
     hover = (n0, e0, d_ground - 2.0)
@@ -260,18 +181,30 @@ def fly(probe: Probe) -> dict[str, object]:
     return result
 
 
-def measure(autopilot: str, slot: int) -> dict[str, object]:
-    """All measurements of one autopilot (camera on), plus the no-camera answers."""
-    out: dict[str, object] = {"autopilot": autopilot}
+def measure(autopilot: str, slot: int, stub_args: list[str] | None = None
+            ) -> dict[str, object]:
+    """All measurements of one autopilot (camera on), plus the no-camera answers; with
+    stub_args, of sim-vehicle in that flavour started with them instead."""
+    if stub_args is not None:
+        return _measure_on(autopilot, lambda camera: running_stub(
+            autopilot, *stub_args, *([] if camera else ["--no-camera"]), speedup=10.0),
+            {"vehicle": f"sim-vehicle {' '.join(stub_args)}"})
+    return _measure_on(autopilot, lambda camera: running_sitl(
+        autopilot, slot + (1 if camera else 0), camera=camera), {"vehicle": "real SITL"})
+
+
+def _measure_on(autopilot: str, start, out: dict[str, object]) -> dict[str, object]:
+    out["autopilot"] = autopilot
     t = time.monotonic()
-    with running_sitl(autopilot, slot, camera=False) as sitl:
+    with start(False) as sitl:
         probe = Probe(sitl)
-        probe.pump(0.5)
+        probe.start()
         out["no_camera"] = camera_answers(probe)
         probe.m.close()
-    with running_sitl(autopilot, slot + 1) as sitl:
+    with start(True) as sitl:
         out["ready_wall_s"] = round(time.monotonic() - t, 1)
         probe = Probe(sitl)
+        probe.start()
         probe.pump(sitl.wall_s(6.0))
         out["unasked_rates_hz"] = rates(probe, 5.0)
         out["camera"] = camera_answers(probe)
@@ -284,5 +217,8 @@ def measure(autopilot: str, slot: int) -> dict[str, object]:
 
 
 if __name__ == "__main__":
-    for i, name in enumerate(sys.argv[1:] or ["ardupilot", "px4"]):
-        print(json.dumps(measure(name, 2 * i)), flush=True)
+    args = sys.argv[1:]
+    stub = ["--like-real"] if "--stub" in args else None
+    names = [a for a in args if not a.startswith("--")] or ["ardupilot", "px4"]
+    for i, name in enumerate(names):
+        print(json.dumps(measure(name, 2 * i, stub)), flush=True)

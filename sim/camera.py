@@ -7,6 +7,11 @@ CAMERA_FEEDBACK (notes sections 3 and 9). A repeated sequence number takes no se
 it re-sends the confirmation of the photo already taken, so a client whose confirmation was
 lost can retry safely.
 
+PX4 with ``--px4-camera trigger`` is PX4's own camera_trigger instead, as the real SITL
+with TRIG_MODE 4 / TRIG_INTERFACE 3: no camera component; the autopilot acks
+DO_DIGICAM_CONTROL and confirms each shot with CAMERA_IMAGE_CAPTURED from compid 1
+(image_index from 0), and IMAGE_START_CAPTURE to it is UNSUPPORTED.
+
 With no camera (``--no-camera``) each flavour answers as its real SITL does with factory
 parameters (docs/simulator.md): PX4 has no camera component and TRIG_MODE 0, so
 IMAGE_START_CAPTURE to the autopilot is UNSUPPORTED and DO_DIGICAM_CONTROL gets no ack at
@@ -58,9 +63,12 @@ class Camera:
 
     def __init__(self, flavour: str, mav: M.MAVLink, now_s: Callable[[], float], home: Home,
                  pose: PoseFn, rng: np.random.Generator, fail_probability: float,
-                 event: Callable[..., None], present: bool = True) -> None:
+                 event: Callable[..., None], present: bool = True,
+                 trigger: bool = False) -> None:
         self.flavour = flavour
         self.present = present
+        self.trigger = present and trigger and flavour == "px4"
+        """PX4's camera_trigger module on the autopilot instead of a camera component."""
         self.mav = mav
         self.now_s = now_s
         self.home = home
@@ -74,27 +82,39 @@ class Camera:
 
     @property
     def component_id(self) -> int:
-        """Who acks camera commands: the camera (PX4) or the autopilot (ArduPilot)."""
-        return CAMERA_COMPID if self.flavour == "px4" else M.MAV_COMP_ID_AUTOPILOT1
+        """Who acks camera commands: the camera component (PX4) or the autopilot."""
+        if self.flavour == "px4" and not self.trigger:
+            return CAMERA_COMPID
+        return M.MAV_COMP_ID_AUTOPILOT1
+
+    @property
+    def on_autopilot(self) -> bool:
+        """The autopilot itself answers camera commands (ArduPilot, PX4's trigger)."""
+        return self.flavour != "px4" or self.trigger
 
     def update(self, now_s: float) -> None:
         """PX4 flavour: the camera component's own 1 Hz heartbeat."""
-        if self.flavour == "px4" and self.present and now_s >= self.next_heartbeat_s:
+        if (self.flavour == "px4" and self.present and not self.trigger
+                and now_s >= self.next_heartbeat_s):
             self.mav.heartbeat_send(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                     M.MAV_STATE_ACTIVE)
             self.next_heartbeat_s = max(self.next_heartbeat_s + 1.0, now_s)
 
     def unanswered(self, command: int, target_component: int) -> bool:
-        """A command the real autopilot without a camera never acks (PX4: DIGICAM, and
-        anything sent to the camera component that does not exist)."""
-        if self.present or self.flavour != "px4":
+        """A command the real PX4 never acks: anything for a camera component it does not
+        have, and DO_DIGICAM_CONTROL when its camera trigger is off."""
+        if self.flavour != "px4":
             return False
-        return command == M.MAV_CMD_DO_DIGICAM_CONTROL or target_component == CAMERA_COMPID
+        if target_component == CAMERA_COMPID and (self.trigger or not self.present):
+            return True
+        return not self.present and command == M.MAV_CMD_DO_DIGICAM_CONTROL
 
     def handles(self, command: int) -> bool:
         """Commands this camera answers."""
         if self.flavour == "px4" and not self.present:
             return False
+        if self.trigger:
+            return command == M.MAV_CMD_DO_DIGICAM_CONTROL
         if self.flavour == "px4":
             return command in (M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_IMAGE_STOP_CAPTURE,
                                M.MAV_CMD_REQUEST_CAMERA_INFORMATION,

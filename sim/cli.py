@@ -74,10 +74,12 @@ def _response(text: str) -> tuple[float, float]:
 
 
 REAL_HOVER: dict[str, dict[str, object]] = {
-    "px4": {"hover_wander": 0.3, "estimate_error": 0.2, "position_noise": 0.02,
-            "response": (1.2, 0.45), "gps_early": 0.0, "estimate_delay": None},
+    "px4": {"hover_wander": 0.22, "estimate_error": 0.2, "position_noise": 0.02,
+            "response": (1.2, 0.45), "gps_early": 0.0, "estimate_delay": None,
+            "px4_camera": "trigger"},
     "ardupilot": {"hover_wander": 0.005, "estimate_error": 0.005, "position_noise": 0.002,
-                  "response": (2.0, 0.55), "gps_early": 31.0, "estimate_delay": 41.0},
+                  "response": (2.0, 0.55), "gps_early": 31.0, "estimate_delay": 41.0,
+                  "px4_camera": None},
 }
 """--like-real: what the real SITLs showed (docs/simulator.md, "real autopilots vs the
 stub"). PX4 SIH: hover wander 0.14-0.43 m, estimate 0.29 m rms off the truth, step
@@ -137,6 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-camera", action="store_true",
                    help="factory parameters, no camera: answer camera commands as the real "
                         "autopilot then does (PX4 TRIG_MODE 0, ArduPilot CAM1_TYPE 0)")
+    r.add_argument("--px4-camera", choices=("component", "trigger"),
+                   help="PX4: a MAVLink camera component (compid 100, the default) or PX4's "
+                        "camera trigger on the autopilot (TRIG_MODE 4, as the real SITL)")
     g.add_argument("--estimate-delay", type=_non_negative, metavar="S",
                    help="position estimate (and arming) ready this long after boot "
                         "(default %(default)s)")
@@ -203,7 +208,9 @@ def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for -
         link=link, flavour=args.autopilot, speedup=args.speedup, seed=args.seed, limits=limits,
         home=home, state_log=args.state_log, state_log_rate_hz=args.state_log_rate,
         hover=hover, response=pick("response", None), camera=not args.no_camera,
-        gps_early_s=pick("gps_early", 0.0), estimate_ready_s=pick("estimate_delay", 5.0),
+        gps_early_s=pick("gps_early", 0.0),
+        px4_trigger=pick("px4_camera", "component") == "trigger",
+        estimate_ready_s=pick("estimate_delay", 5.0),
         failsafe_land_after_s=args.failsafe_land_after, nan_policy=args.ardupilot_nan,
         duration_s=args.duration,
         link_faults=LinkFaults(args.loss, args.latency / 1000.0, args.jitter / 1000.0,

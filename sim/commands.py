@@ -206,7 +206,7 @@ class CommandHandler:
             return M.MAV_RESULT_ACCEPTED, self.emitters[M.MAVLINK_MSG_ID_AUTOPILOT_VERSION]
         if c == M.MAV_CMD_GET_HOME_POSITION:
             return M.MAV_RESULT_ACCEPTED, self.emitters[M.MAVLINK_MSG_ID_HOME_POSITION]
-        if ap.flavour == "ardupilot" and self.camera.handles(c):
+        if self.camera.on_autopilot and self.camera.handles(c):
             return self.camera.command(c, p)
         return M.MAV_RESULT_UNSUPPORTED, None
 

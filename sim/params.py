@@ -27,7 +27,7 @@ class ParamValue:
     param_type: int
 
 
-def _px4_defaults(limits: VehicleLimits) -> list[tuple[str, float, int]]:
+def _px4_defaults(limits: VehicleLimits, trigger: bool) -> list[tuple[str, float, int]]:
     return [
         ("MAV_SYS_ID", 1, INT32),
         ("MAV_COMP_ID", 1, INT32),
@@ -49,9 +49,9 @@ def _px4_defaults(limits: VehicleLimits) -> list[tuple[str, float, int]]:
         ("MPC_YAWRAUTO_MAX", math.degrees(limits.max_yaw_rate_rad_s), REAL32),
         ("MPC_LAND_SPEED", 0.5, REAL32),
         # The real SITL's camera trigger: off at factory (TRIG_MODE 0, TRIG_INTERFACE 3 =
-        # MAVLink). The simulated camera is a MAVLink camera component instead, so the
-        # trigger stays off with or without it (a client checks for the component).
-        ("TRIG_MODE", 0, INT32),
+        # MAVLink); 4 (distance/command) with --px4-camera trigger. With the default MAVLink
+        # camera component it stays off (a client finds the component instead).
+        ("TRIG_MODE", 4 if trigger else 0, INT32),
         ("TRIG_INTERFACE", 3, INT32),
     ]
 
@@ -81,9 +81,11 @@ def _ardupilot_defaults(limits: VehicleLimits, camera: bool) -> list[tuple[str, 
 class ParamStore:
     """Ordered name -> value store; order gives param_index."""
 
-    def __init__(self, flavour: str, limits: VehicleLimits, camera: bool = True) -> None:
+    def __init__(self, flavour: str, limits: VehicleLimits, camera: bool = True,
+                 trigger: bool = False) -> None:
         self.bytewise = flavour == "px4"
-        rows = _px4_defaults(limits) if self.bytewise else _ardupilot_defaults(limits, camera)
+        rows = (_px4_defaults(limits, camera and trigger) if self.bytewise
+                else _ardupilot_defaults(limits, camera))
         self._names = [name for name, _, _ in rows]
         self._values = {name: (float(value), ptype) for name, value, ptype in rows}
 

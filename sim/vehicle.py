@@ -51,6 +51,7 @@ class SimOptions:
     hover: HoverModel = field(default_factory=HoverModel)
     response: tuple[float, float] | None = None
     camera: bool = True
+    px4_trigger: bool = False
     gps_early_s: float = 0.0
     estimate_ready_s: float = 5.0
     failsafe_land_after_s: float = 10.0
@@ -77,8 +78,8 @@ class Simulator:
         self.log = StateLog(opts.state_log)
         self.transport = UdpTransport(opts.link, opts.link_faults, rng_link, self.clock.now_s)
         self.mav = new_mav(self.transport, AUTOPILOT_COMPID)
-        self.mav_cam = (new_mav(self.transport, CAMERA_COMPID)
-                        if opts.flavour == "px4" and opts.camera else None)
+        component = opts.flavour == "px4" and opts.camera and not opts.px4_trigger
+        self.mav_cam = new_mav(self.transport, CAMERA_COMPID) if component else None
         self.parser = new_parser()
         self.checker = SignatureChecker(opts.signing_key, opts.require_signing)
         if opts.signing_key is not None:
@@ -89,7 +90,7 @@ class Simulator:
         self.vehicle.response = opts.response
         sag = 4.0 if opts.battery_sag else 1.0
         self.battery = Battery(BatteryModel(sag_factor=sag))
-        self.params = ParamStore(opts.flavour, opts.limits, opts.camera)
+        self.params = ParamStore(opts.flavour, opts.limits, opts.camera, opts.px4_trigger)
         timing = AutopilotTiming(opts.estimate_ready_s, opts.failsafe_land_after_s,
                                  opts.gps_glitches,
                                  min_link_loss_s=opts.speedup * HOST_STALL_WALL_S)
@@ -104,7 +105,7 @@ class Simulator:
         self.streams = StreamScheduler(opts.flavour, self.emitters)
         self.camera = Camera(opts.flavour, self.mav_cam or self.mav, self.clock.now_s,
                              opts.home, self._camera_pose, rng_camera, opts.camera_fail,
-                             self.event, present=opts.camera)
+                             self.event, present=opts.camera, trigger=opts.px4_trigger)
         self.commands = CommandHandler(self.ap, self.camera, self.streams, self.emitters,
                                        self.mav, self.mav_cam, rng_cmd,
                                        RejectFaults(opts.reject_commands), opts.nan_policy,
@@ -254,7 +255,7 @@ class Simulator:
         self.log.write("start", 0.0, flavour=o.flavour, speedup=o.speedup, seed=o.seed,
                        link=f"{o.link.mode}:{o.link.host}:{o.link.port}",
                        system_id=SYSTEM_ID, autopilot_compid=AUTOPILOT_COMPID,
-                       camera_compid=CAMERA_COMPID if o.flavour == "px4" else AUTOPILOT_COMPID,
+                       camera_compid=self.camera.component_id,
                        home_lat_deg=o.home.lat_deg, home_lon_deg=o.home.lon_deg,
                        home_alt_m=o.home.alt_m, signing=o.signing_key is not None,
                        require_signing=o.require_signing, camera=o.camera,
@@ -285,7 +286,7 @@ class Simulator:
                     self._next_state_s = max(self._next_state_s + state_period, now)
                 wake = min(self.streams.next_due(), self.transport.next_due(),
                            now + MAX_STEP_S, self._next_state_s if self.log.enabled else math.inf)
-                if o.flavour == "px4" and o.camera:
+                if self.mav_cam is not None:
                     wake = min(wake, self.camera.next_heartbeat_s)
                 self.transport.wait(self.clock.wall_delay_s(wake))
         finally:

@@ -22,8 +22,10 @@ import math
 import os
 import shutil
 import signal
+import socket
 import struct
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -334,3 +336,48 @@ class TlogTrack:
     def last_landed_state(self) -> int:
         """The last EXTENDED_SYS_STATE.landed_state (1 on ground)."""
         return self.landed[-1] if self.landed else 0
+
+
+@dataclass(frozen=True, slots=True)
+class Stub:
+    """A running sim-vehicle that a probe addresses exactly like a real SITL."""
+
+    autopilot: str
+    port: int
+    speedup: float
+    proc: subprocess.Popen
+    state_log: Path
+
+    @property
+    def link(self) -> str:
+        """The client side's connection string (the stub sends to it)."""
+        return f"udpin:127.0.0.1:{self.port}"
+
+    @property
+    def system_id(self) -> int:
+        """sim-vehicle is always system 1."""
+        return 1
+
+    def wall_s(self, sim_s: float) -> float:
+        """Wall seconds for a span of simulated seconds."""
+        return sim_s / self.speedup
+
+
+@contextmanager
+def running_stub(autopilot: str, *args: str, speedup: float = 10.0) -> Iterator[Stub]:
+    """sim-vehicle (``python -m sim.cli``) sending to a free port; always stopped."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    workdir = Path(tempfile.mkdtemp(prefix="uav-stub-"))
+    state_log = workdir / "sim_state.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim.cli", "--autopilot", autopilot, "--link",
+         f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}", "--state-log",
+         str(state_log), *args], cwd=ROOT, stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        yield Stub(autopilot, port, speedup, proc, state_log)
+    finally:
+        stop_sitl(proc)
+        shutil.rmtree(workdir, ignore_errors=True)

@@ -142,16 +142,56 @@ def _assert_landed(log_dir: Path) -> None:
     assert track.last_landed_state() == 1, "the SITL's last EXTENDED_SYS_STATE says on ground"
 
 
-def test_mission_every_capture_confirmed_on_the_real_autopilot(sitl: Sitl, tmp_path: Path):
-    log_dir = tmp_path / "log"
+@pytest.fixture(scope="module")
+def sitl_flight(sitl: Sitl, tmp_path_factory: pytest.TempPathFactory
+                ) -> tuple[subprocess.CompletedProcess, Path]:
+    """The mission flown once on the module's real SITL: fly-mission's result and log dir."""
+    tmp = tmp_path_factory.mktemp(f"sitl-{sitl.autopilot}")
+    log_dir = tmp / "log"
     done = subprocess.run(
-        fly_cmd(log_dir, *_fly_args(sitl), config=_config(tmp_path, sitl.autopilot),
+        fly_cmd(log_dir, *_fly_args(sitl), config=_config(tmp, sitl.autopilot),
                 path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=120)
+    return done, log_dir
+
+
+def test_mission_every_capture_confirmed_on_the_real_autopilot(sitl: Sitl, sitl_flight):
+    done, log_dir = sitl_flight
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     n = len(CAPTURE_ROWS)
     assert f"{n}/{n} captures confirmed" in done.stdout + done.stderr
     _assert_captures_match_telemetry(log_dir, sitl.autopilot, CAPTURE_ROWS)
     _assert_landed(log_dir)
+
+
+MILESTONES = frozenset({"connected", "camera", "preflight_ok", "armed", "takeoff_done",
+                        "waypoint", "capture", "land", "disarmed", "landed", "session_end"})
+"""The flight log's events that make its shape; estimate, mode and text events differ in
+number between vehicles by nature."""
+
+
+def _shape(records: list[dict]) -> list[str]:
+    kinds = [r["event"] for r in records if r["event"] in MILESTONES]
+    return [k for i, k in enumerate(kinds) if i == 0 or kinds[i - 1] != k or k == "capture"]
+
+
+def test_stub_flies_the_mission_as_the_real_autopilot_does(sitl: Sitl, sitl_flight,
+                                                           tmp_path: Path):
+    """The same mission against sim-vehicle --like-real (same flavour, same config): the
+    same outcome, the same log shape, the same confirmation messages and image numbering."""
+    real, real_dir = sitl_flight
+    stub_dir = tmp_path / "stub"
+    stub = subprocess.run(
+        fly_cmd(stub_dir, "--dry-run", "--autopilot", sitl.autopilot, "--speedup", "20",
+                "--sim-arg=--like-real",
+                config=_config(tmp_path, sitl.autopilot), path=SITL_PATH),
+        cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert stub.returncode == real.returncode == 0, stub.stdout[-2000:] + stub.stderr[-2000:]
+    real_records, stub_records = flight_records(real_dir), flight_records(stub_dir)
+    assert _shape(stub_records) == _shape(real_records)
+    real_caps, stub_caps = logged_captures(real_records), logged_captures(stub_records)
+    assert [(c["row"], c["image_index"], c["confirmation"]) for c in stub_caps] == [
+        (c["row"], c["image_index"], c["confirmation"]) for c in real_caps]
+    assert real_records[-1]["outcome"] == stub_records[-1]["outcome"]
 
 
 def test_ctrl_c_mid_mission_lands(sitl: Sitl, tmp_path: Path):
