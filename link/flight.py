@@ -29,37 +29,45 @@ lands at once. Library code: it never prints (the ``Reporter`` does) and never e
 
 from __future__ import annotations
 
-import enum
-import hashlib
 import math
 import os
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Protocol
 
-from link import autopilots, wire
+from link import autopilots, camera_check, wire
 from link.autopilots import Flavour
 from link.camera import CameraClient, Confirmation
+from link.capture_policy import CapturePolicy, Chooser, Sample, Verdict, capture_tolerance_m
 from link.commands import CommandDenied, Commander, LinkTimeout, params
+from link.estimate import PREFERRED_SOURCE
 from link.flight_log import FlightLog
-from link.offboard import SetpointStream
-from link.telemetry import STREAM_RATES_HZ, Telemetry, VehicleState
+from link.offboard import Setpoint, SetpointStream
+from link.results import (
+    CaptureRecord,
+    FlightOptions,
+    FlightResult,
+    MissingCapture,
+    MissReason,
+    Outcome,
+    path_digest,
+)
+from link.telemetry import STREAM_RATES_HZ, UNUSED_STREAMS, Telemetry, VehicleState
+from link.tracking import SegmentTrack, SegmentWatch, cross_track_m
 from mission.config import VehicleConfig
 from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
 from mission.path import MissionPath, PathRow
-from mission.trajectory import plan_timing, segment_motion
+from mission.trajectory import SegmentMotion, plan_timing, segment_motion
 
 PRESTREAM_S = 1.0
 """Setpoints stream this long (>= 20 samples at 20 Hz) before OFFBOARD is requested."""
 MODE_CONFIRM_S = 3.0
-"""The heartbeat must show a commanded mode within this (MAVSDK's offboard rule)."""
+"""The heartbeat must show a commanded mode within this (MAVSDK's offboard rule)..."""
+MODE_TRIES = 3
+"""...else the mode is commanded again, this many times in all."""
 CAMERA_DISCOVERY_S = 2.0
 """Listen this long after connecting for a camera component's heartbeat."""
-SETTLE_TIMEOUT_S = 20.0
-"""A capture row whose pose is not held within this is recorded as missing."""
 HOLD_SETTLE_S = 5.0
 """After Ctrl-C or a failure, hover at most this long before landing."""
 LINK_LOSS_WALL_FLOOR_S = 0.3
@@ -84,56 +92,14 @@ ARM_RETRY_S = 1.0
 """Pause between arming attempts while the vehicle refuses (position not ready...)."""
 HEARTBEAT_PERIOD_S = 1.0
 """Our GCS heartbeat period."""
-
-
-class Outcome(enum.Enum):
-    """How a flight ended."""
-
-    COMPLETED = "completed"  # every capture confirmed, vehicle landed (or hovering)
-    INCOMPLETE = "incomplete"  # flew, but some captures are missing
-    REFUSED = "refused"  # the vehicle refused or failed a command or check
-    LINK_LOST = "link_lost"  # the vehicle went silent
-    INTERRUPTED = "interrupted"  # Ctrl-C
-
-
-@dataclass(frozen=True, slots=True)
-class CaptureRecord:
-    """One confirmed image: where it was planned and where the vehicle was."""
-
-    index: int  # position among the path's captures (tour order), from 0
-    row: int
-    planned: CloudPose
-    actual: CloudPose | None
-    position_error_m: float | None
-    yaw_error_rad: float | None
-    time_s: float
-    image_index: int
-    attempts: int
-
-
-@dataclass(frozen=True, slots=True)
-class MissingCapture:
-    """A capture that could not be taken."""
-
-    index: int
-    row: int
-    reason: str
-
-
-@dataclass(frozen=True, slots=True)
-class FlightResult:
-    """What the flight did; the CLI turns it into a summary and an exit code."""
-
-    outcome: Outcome
-    message: str
-    captures: tuple[CaptureRecord, ...]
-    missing: tuple[MissingCapture, ...]
-    planned_captures: int
-    skipped_captures: int  # already done in an earlier session (--resume)
-    track: tuple[CloudPose, ...]
-    vehicle_left: str  # "landed", "hovering", "holding", "unknown" or "on the ground"
-    autopilot: str
-    flight_time_s: float
+TRACK_RECOVER_S = 10.0
+"""Off the track beyond max_cross_track_m: hold at most this long for it to come back."""
+ARRIVE_TIMEOUT_S = 5.0
+"""After a motion ends, wait at most this for the vehicle to arrive before going on."""
+TRACK_BACK_SHARE = 2.0 / 3.0
+"""...and back within this share of max_cross_track_m (below it: no hold-resume chatter)."""
+CAPTURE_WAIT_MARGIN_S = 2.0
+"""The capture window's wait ends this long after the window (no position at all)."""
 
 
 class Reporter(Protocol):
@@ -168,25 +134,6 @@ class _LinkLost(Exception):
 
 class _LowBattery(Exception):
     """Battery below battery_min_percent, or battery_budget_s of flight used."""
-
-
-@dataclass(frozen=True, slots=True)
-class FlightOptions:
-    """How to fly: the link, where to log, which captures are already done."""
-
-    connection: str
-    log_dir: Path
-    done_rows: frozenset[int] = frozenset()
-    signing_key: bytes | None = None
-    system_id: int | None = None  # fly only this system (None: the only vehicle heard)
-    session_info: dict = field(default_factory=dict)
-
-
-def path_digest(path: MissionPath) -> str:
-    """sha256 of the path's rows (to match a resumed log to its path)."""
-    text = "\n".join(f"{r.x_m:.4f},{r.y_m:.4f},{r.z_m:.4f},{r.yaw_rad:.6f},{r.hold_s:.3f},"
-                     f"{int(r.capture)}" for r in path.rows)
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _pose_dict(pose: CloudPose | None) -> dict | None:
@@ -240,6 +187,8 @@ class Flight:
         self._stop_heartbeat = threading.Event()
         self._vehicle_left = "on the ground"
         self._texts: list[str] = []
+        self._segments: list[SegmentTrack] = []
+        self._track_holds = 0
 
     # ================================================================== entry point
 
@@ -250,11 +199,13 @@ class Flight:
         link = wire.Wire(self.options.connection, log.tlog_path,
                          signing_key=self.options.signing_key)
         self.link = link
-        self.telemetry = Telemetry(link)
+        self.telemetry = Telemetry(link,
+                                   estimate_hysteresis_s=self.vehicle.estimate_hysteresis_s)
         self.clock = self.telemetry.clock
         self.commander = Commander(link, self.clock, self.vehicle.command_timeout_s,
                                    self.vehicle.command_retries)
-        self.stream = SetpointStream(link, self.clock, self.vehicle.setpoint_rate_hz)
+        self.stream = SetpointStream(link, self.clock, self.vehicle.setpoint_rate_hz,
+                                     self.vehicle.setpoint_feed_forward)
         skipped = len([r for r in self._capture_rows if r in self.options.done_rows])
         log.event("session_start", path=self.path.source, path_sha256=path_digest(self.path),
                   rows=len(self.path.rows), captures=len(self._capture_rows),
@@ -304,21 +255,33 @@ class Flight:
             result = FlightResult(
                 outcome=outcome, message=message, captures=tuple(self._captures),
                 missing=tuple(self._missing), planned_captures=len(self._capture_rows),
-                skipped_captures=skipped, track=tuple(
-                    self.alignment.to_cloud(p) for _, p in self.telemetry.track()),
+                skipped_captures=skipped, track=self._flown_track(),
                 vehicle_left=self._vehicle_left,
                 autopilot=self._flavour.name if self._flavour else "unknown",
-                flight_time_s=flight_time)
+                flight_time_s=flight_time,
+                max_cross_track_m=max((t.max_m for t in self._segments), default=None),
+                track_holds=self._track_holds)
             log.event("session_end", outcome=outcome.value, message=message,
                       captures=len(self._captures), missing=[m.row for m in self._missing],
                       vehicle_left=self._vehicle_left,
                       wire={"received": link.stats.received, "sent": link.stats.sent,
                             "bad_data": link.stats.bad_data, "foreign": link.stats.foreign},
                       setpoints_sent=self.stream.sent,
-                      client_cpu_s=round(_cpu_s() - cpu_start, 3))
+                      client_cpu_s=round(_cpu_s() - cpu_start, 3),
+                      max_cross_track_m=(None if result.max_cross_track_m is None
+                                         else round(result.max_cross_track_m, 4)),
+                      track_holds=self._track_holds)
             link.close()
             log.close()
         return result
+
+    def _flown_track(self) -> tuple[CloudPose, ...]:
+        """The track from take-off on: before it, the estimate of a vehicle on the ground
+        wanders while GPS converges (PX4 SIH drew a 50 m scribble)."""
+        start = self._flight_start_s
+        if start is None:
+            return ()
+        return tuple(self.alignment.to_cloud(p) for t, p in self.telemetry.track() if t >= start)
 
     def _log_unsettled_capture(self) -> None:
         """A capture cut short (abort, Ctrl-C, low battery) after its trigger went out."""
@@ -388,8 +351,10 @@ class Flight:
             elif change.kind == "landed":
                 self.log.event("landed_state", state=change.value, time_s=change.time_s)
             elif change.kind == "estimate":
-                self.log.event("position_estimate", valid=change.value, time_s=change.time_s)
-                if not change.value:
+                est = change.value
+                self.log.event("position_estimate", valid=est.valid, source=est.source,
+                               flips=est.flips, time_s=change.time_s)
+                if not est.valid:
                     self._note("vehicle: position estimate invalid", 2)
             elif change.kind == "text":
                 self._texts.append(str(change.value))
@@ -441,7 +406,8 @@ class Flight:
 
     def _pause(self, duration_s: float) -> None:
         """Wait ``duration_s`` of the vehicle's clock, still watching everything."""
-        self.telemetry.wait_for(lambda _s: False, duration_s, poll=self._poll)
+        self.telemetry.wait_for(lambda _s: False, duration_s, poll=self._poll,
+                                wall_floor=False)
 
     # ================================================================== connecting
 
@@ -476,9 +442,10 @@ class Flight:
             raise _Abort(Outcome.REFUSED, f"system {beat.system_id} is neither PX4 nor "
                                           "ArduPilot; fly-mission flies only those")
         self._flavour = flavour
+        self.telemetry.estimate.prefer(PREFERRED_SOURCE.get(flavour.name))
         self.link.bind(beat.system_id, frozenset({beat.component_id})
                        | wire.CAMERA_COMPONENT_IDS)
-        self.telemetry._autopilot_component = beat.component_id
+        self.telemetry.autopilot_component = beat.component_id
         self.log.event("connected", system_id=beat.system_id, component_id=beat.component_id,
                        autopilot=flavour.name, peer=self.link.peer)
         self._note(f"connected to system {beat.system_id} ({flavour.name})")
@@ -492,6 +459,7 @@ class Flight:
         self._pause(min(CAMERA_DISCOVERY_S, v.connect_timeout_s))
         cameras = sorted(c for (sysid, c), hb in self.telemetry.heartbeats().items()
                          if sysid == beat.system_id and hb.is_camera)
+        self._camera_components = tuple(cameras)
         if cameras and not flavour.camera_on_autopilot:
             camera_component = cameras[0]
         else:
@@ -520,6 +488,13 @@ class Flight:
                 self.log.event("stream_refused", stream=stream.name, result=error.result.name)
             except LinkTimeout:
                 self.log.event("stream_unanswered", stream=stream.name)
+        if self._flavour is autopilots.PX4:
+            for stream in UNUSED_STREAMS:
+                try:
+                    self.commander.send(wire.Command.SET_MESSAGE_INTERVAL,
+                                        params(int(stream), -1), retries=0)
+                except (CommandDenied, LinkTimeout):
+                    self.log.event("stream_not_stopped", stream=stream.name)
 
     # ================================================================== pre-flight
 
@@ -547,7 +522,38 @@ class Flight:
             got = self._wait(lambda s: self.telemetry.position_valid(s), v.arm_timeout_s)
             if got is None:
                 self._probe_arming()
+        if self.options.camera_check:
+            self._check_camera()
         self.log.event("preflight_ok", battery_percent=state.battery_percent)
+
+    def _read_params(self, names: tuple[str, ...]) -> dict[str, float | None]:
+        """Read parameters of the autopilot by name, each retried like a command."""
+        v = self.vehicle
+        component = self.telemetry.autopilot_component
+        bytewise = self._flavour is autopilots.PX4  # PX4 packs integers byte-wise
+        out: dict[str, float | None] = {}
+        for name in names:
+            out[name] = None
+            for _ in range(v.command_retries + 1):
+                self.link.send_param_read(component, name)
+                got = self._wait(lambda _s, n=name: self.telemetry.param(component, n)
+                                 is not None, v.command_timeout_s)
+                if got is not None:
+                    out[name] = self.telemetry.param(component, name).value(bytewise)
+                    break
+        return out
+
+    def _check_camera(self) -> None:
+        """Refuse before arming when the vehicle cannot take and confirm a photograph."""
+        # ArduPilot triggers through its own camera library even with a camera component
+        components = () if self._flavour.camera_on_autopilot else self._camera_components
+        names = () if components else camera_check.PARAMS[self._flavour.name]
+        values = self._read_params(names)
+        verdict = camera_check.judge(self._flavour.name, components, values)
+        self.log.event("camera_check", ok=verdict.ok, how=verdict.how, params=values)
+        if not verdict.ok:
+            raise _Abort(Outcome.REFUSED, verdict.fix)
+        self._note(f"camera: {verdict.how}")
 
     # ================================================================== take-off
 
@@ -600,13 +606,21 @@ class Flight:
         return "; ".join(dict.fromkeys(self._texts[-3:]))
 
     def _set_mode(self, name: str) -> None:
+        """Command mode ``name`` and see it in the heartbeat; an accepted change the
+        heartbeat does not show is commanded again (MODE_TRIES in all): after an outage
+        on a lossy, loaded link the vehicle's 1 Hz heartbeat or its switch can lag, and
+        that ended flights `refused` (docs/reliability.md, the open problem)."""
         flavour = self._flavour
-        state = self.telemetry.state()
-        flavour.set_mode(self.commander, name, state.armed)
-        got = self._wait(lambda s: flavour.in_mode(s.custom_mode, name), MODE_CONFIRM_S)
-        if got is None:
-            raise _Abort(Outcome.REFUSED, f"the vehicle accepted {name} but its heartbeat "
-                                          f"does not show it after {MODE_CONFIRM_S:g} s")
+        for attempt in range(MODE_TRIES):
+            flavour.set_mode(self.commander, name, self.telemetry.state().armed)
+            got = self._wait(lambda s: flavour.in_mode(s.custom_mode, name), MODE_CONFIRM_S)
+            if got is not None:
+                return
+            self.log.event("mode_not_shown", mode=name, attempt=attempt + 1,
+                           time_s=self.clock.now_s())
+        raise _Abort(Outcome.REFUSED, f"the vehicle accepted {name} but its heartbeat "
+                                      f"does not show it after {MODE_TRIES} tries of "
+                                      f"{MODE_CONFIRM_S:g} s")
 
     def _take_off(self) -> None:
         v = self.vehicle
@@ -655,13 +669,94 @@ class Flight:
 
     # ================================================================== the rows
 
-    def _move(self, a: PathRow, b: PathRow) -> None:
-        """Move the setpoint from ``a`` to ``b`` within the limits; return on arrival."""
-        motion = segment_motion(a, b, self.vehicle)
+    def _move(self, a: PathRow, b: PathRow, row: int | None = None) -> None:
+        """Move the setpoint from ``a`` to ``b`` within the limits; return on arrival.
+
+        The setpoints carry the motion's velocity (and acceleration) as configured by
+        ``setpoint_feed_forward``. The vehicle's distance from the segment is tracked
+        (``row``: the row the segment ends at, for the log); past ``max_cross_track_m``
+        the setpoint stops where it is until the vehicle is back near the line, then
+        the rest of the segment is flown. The next segment starts once the vehicle has
+        arrived (within the larger of settle_position_m and expected_hover_error_m), or
+        ARRIVE_TIMEOUT_S after the motion: starting it while the vehicle lags behind
+        cut the corners (ArduPilot SITL: 0.29 m, position-only setpoints).
+        """
+        v = self.vehicle
         align = self.alignment
-        start = self.stream.follow(lambda t: align.to_ned(motion.at(t)[0]))
-        end_s = start + motion.duration_s
-        self._wait(lambda _s: self.clock.now_s() >= end_s, motion.duration_s + 1.0)
+        a_ned, b_ned = align.to_ned(_row_pose(a)), align.to_ned(_row_pose(b))
+        track = SegmentTrack(-1 if row is None else row,
+                             (a_ned.north_m, a_ned.east_m, a_ned.down_m),
+                             (b_ned.north_m, b_ned.east_m, b_ned.down_m))
+        arrive_m = max(v.settle_position_m, v.expected_hover_error_m)
+        start_row = a
+        while True:
+            motion = segment_motion(start_row, b, v)
+            start = self.stream.follow(self._setpoints(motion))
+            watch = SegmentWatch(track, start + motion.duration_s,
+                                 None if row is None else v.max_cross_track_m, arrive_m)
+            seen: list[float | None] = [None]
+
+            def done(s: VehicleState, watch: SegmentWatch = watch, seen: list = seen) -> bool:
+                fresh = s.pose is not None and s.position_time_s != seen[0]
+                seen[0] = s.position_time_s
+                p = s.pose
+                return watch.offer((p.north_m, p.east_m, p.down_m) if fresh else None,
+                                   self.clock.now_s())
+
+            self._wait(done, motion.duration_s + ARRIVE_TIMEOUT_S)
+            if not watch.off_track:
+                break
+            start_row = self._hold_for_track(track)
+        if not watch.arrived:
+            self.log.event("arrival_late", row=track.row, arrive_m=arrive_m,
+                           time_s=self.clock.now_s())
+        if row is None:
+            return
+        self._segments.append(track)
+        self.log.event("segment", row=track.row, samples=track.samples,
+                       max_cross_track_m=round(track.max_m, 4),
+                       mean_cross_track_m=round(track.mean_m, 4), time_s=self.clock.now_s())
+
+    def _setpoints(self, motion: SegmentMotion) -> Callable[[float], Setpoint]:
+        """The stream's motion: pose, plus velocity / acceleration feed-forward."""
+        align = self.alignment
+        mode = self.vehicle.setpoint_feed_forward
+        if mode == "none":
+            return lambda t: Setpoint(align.to_ned(motion.at(t)[0]))
+
+        def at(t: float) -> Setpoint:
+            pose, velocity = motion.at(t)
+            accel = (align.vector_to_ned(motion.acceleration(t))
+                     if mode == "acceleration" else None)
+            return Setpoint(align.to_ned(pose), align.vector_to_ned(velocity), accel)
+        return at
+
+    def _hold_for_track(self, track: SegmentTrack) -> PathRow:
+        """Off the track by more than max_cross_track_m: stop the setpoint, wait for the
+        vehicle to come back within TRACK_BACK_SHARE of it, report; returns where to go
+        on from."""
+        v = self.vehicle
+        here = self.stream.current()
+        self.stream.hold(here)
+        off = track.max_m
+        self.log.event("track_hold", row=track.row, cross_track_m=round(off, 4),
+                       limit_m=v.max_cross_track_m, time_s=self.clock.now_s())
+        self._note(f"{off:.2f} m off the planned segment to row {track.row} (limit "
+                   f"{v.max_cross_track_m:g} m): holding until back on the line", 4)
+
+        def back(s: VehicleState) -> bool:
+            return s.pose is not None and cross_track_m(
+                (s.pose.north_m, s.pose.east_m, s.pose.down_m), track.a, track.b
+            ) <= v.max_cross_track_m * TRACK_BACK_SHARE
+        self._track_holds += 1
+        if self._wait(back, TRACK_RECOVER_S) is None:
+            # holding on the line is all a hold can do: a vehicle whose hover wanders
+            # this much (PX4 SIH: 0.46 m peaks) is no safer standing than going on
+            self.log.event("track_hold_timeout", row=track.row, waited_s=TRACK_RECOVER_S,
+                           time_s=self.clock.now_s())
+            self._note(f"still off the segment to row {track.row} after "
+                       f"{TRACK_RECOVER_S:g} s of holding: going on along the line", 4)
+        return _via(self.alignment.to_cloud(here))
 
     def _fly_rows(self) -> None:
         rows = self.path.rows
@@ -669,22 +764,53 @@ class Flight:
         last_needed = todo[-1] if todo else 0
         self.reporter.update(phase="mission", waypoints=len(rows), captures_total=len(todo),
                              captures_done=0)
+        self._fly(list(range(last_needed + 1)), set(todo))
+        self._second_chances()
+
+    def _fly(self, order: list[int], captures: set[int]) -> None:
+        """Fly the rows ``order`` (consecutive indices, either way: every segment is one
+        the planner proved clear), capturing at the rows in ``captures``; a lost link
+        is recovered and the flight goes on where it was."""
+        rows = self.path.rows
         resume_from: PathRow | None = None
-        i = 0
-        while i <= last_needed:
+        n = 0
+        while n < len(order):
+            i = order[n]
             try:
-                if i > 0 or resume_from is not None:
+                previous = rows[order[n - 1]] if n > 0 else None
+                if previous is not None or resume_from is not None:
                     self.reporter.update(waypoint=i + 1)
-                    self._move(resume_from or rows[i - 1], rows[i])
+                    self._move(resume_from or previous, rows[i], row=i)
                     resume_from = None
                 self._reached_row = i
                 self.log.event("waypoint", row=i, time_s=self.clock.now_s())
-                if rows[i].capture and i not in self.options.done_rows:
+                if i in captures:
                     self._capture_at(i)
                     self.reporter.update(captures_done=len(self._captures))
-                i += 1
+                n += 1
             except _LinkLost:
                 resume_from = self._recover_link(i)
+
+    def _second_chances(self) -> None:
+        """Before going home, revisit the captures still missing, ``capture_passes``
+        times: back along the path's own rows (no unplanned segment) to the farthest
+        one, photographing each on the way. The flight is the expensive part. A capture
+        whose trigger was acked but never confirmed is not retaken (the camera may hold
+        that image; one image per capture, docs/reliability.md)."""
+        here = self._reached_row
+        for attempt in range(self.vehicle.capture_passes):
+            # an unconfirmed one may be on the camera already: a retake could double it
+            missing = sorted({m.row for m in self._missing if not m.unconfirmed})
+            if not missing:
+                return
+            far = missing[0] if missing[0] <= here else missing[-1]
+            step = -1 if far <= here else 1
+            self._note(f"second chance {attempt + 1}: revisiting {len(missing)} missing "
+                       f"capture{'s' if len(missing) > 1 else ''}", 5)
+            self.log.event("revisit", attempt=attempt + 1, rows=missing,
+                           time_s=self.clock.now_s())
+            self._fly(list(range(here, far + step, step)), set(missing))
+            here = far
 
     def _recover_link(self, row_index: int) -> PathRow:
         """Wait for the vehicle to come back, take control again, return where it is.
@@ -738,36 +864,65 @@ class Flight:
         self.reporter.update(phase="mission")
         return _via(self.alignment.to_cloud(state.pose))
 
-    def _settled(self, target: NedSetpoint, s: VehicleState, since_s: float) -> bool:
+    def _policy(self, row: PathRow) -> CapturePolicy:
         v = self.vehicle
-        if s.pose is None or s.position_time_s is None or s.position_time_s < since_s:
-            return False
-        speed = s.speed_m_s
-        return (_distance_m(s.pose, target) < v.settle_position_m
-                and speed is not None and speed < v.settle_speed_m_s
-                and abs(wrap_pi(s.pose.yaw_rad - target.yaw_rad)) < v.settle_yaw_rad)
+        return CapturePolicy(ideal_error_m=v.settle_position_m,
+                             tolerance_m=capture_tolerance_m(row.tolerance_m,
+                                                             v.capture_tolerance_m),
+                             latency_s=v.capture_latency_s, max_yaw_rad=v.settle_yaw_rad,
+                             window_s=v.capture_window_s)
+
+    def _sample(self, target: NedSetpoint, s: VehicleState) -> Sample | None:
+        if s.pose is None or s.position_time_s is None or s.speed_m_s is None:
+            return None
+        return Sample(time_s=s.position_time_s, error_m=_distance_m(s.pose, target),
+                      speed_m_s=s.speed_m_s,
+                      yaw_error_rad=abs(wrap_pi(s.pose.yaw_rad - target.yaw_rad)),
+                      accuracy_m=s.estimate_accuracy_m)
+
+    def _choose_moment(self, target: NedSetpoint, policy: CapturePolicy
+                       ) -> tuple[VehicleState | None, Chooser]:
+        """Hover, then wait for the best moment of the window (link/capture_policy.py);
+        returns the state to trigger at (None: none came within the tolerance)."""
+        chooser = Chooser(policy, self.clock.now_s())
+        seen: list[float | None] = [None]
+        chosen: list[VehicleState | None] = [None]
+
+        def decide(s: VehicleState) -> bool:
+            sample = self._sample(target, s)
+            if sample is None or sample.time_s == seen[0]:
+                return False
+            seen[0] = sample.time_s
+            verdict = chooser.offer(sample)
+            if verdict is Verdict.TAKE:
+                chosen[0] = s
+            return verdict is not Verdict.WAIT
+
+        self._wait(decide, policy.window_s + CAPTURE_WAIT_MARGIN_S)
+        return chosen[0], chooser
 
     def _capture_at(self, row_index: int) -> None:
         v = self.vehicle
         row = self.path.rows[row_index]
+        self._missing = [m for m in self._missing if m.row != row_index]  # a second chance
         k = self._capture_rows.index(row_index)
         target = self.alignment.to_ned(_row_pose(row))
         self.stream.hold(target)
-        since = self.clock.now_s()
-        settled = self._wait(lambda s: self._settled(target, s, since), SETTLE_TIMEOUT_S)
-        if settled is None:
-            self._record_missing(k, row_index, f"did not settle within {SETTLE_TIMEOUT_S:g} s")
-            return
         self._pause(row.hold_s if row.hold_s > 0 else v.hold_s)
-        state = self.telemetry.state()
-        if not self._settled(target, state, since):
-            # drifted during the hold (a gust, a late estimate): settle again, once
-            since = self.clock.now_s()
-            if self._wait(lambda s: self._settled(target, s, since), SETTLE_TIMEOUT_S) is None:
-                self._record_missing(k, row_index, "drifted off the pose during the hold "
-                                     f"and did not settle again within {SETTLE_TIMEOUT_S:g} s")
-                return
-            state = self.telemetry.state()
+        policy = self._policy(row)
+        state, chooser = self._choose_moment(target, policy)
+        if state is None:
+            kind = MissReason.OUT_OF_TOLERANCE
+            if chooser.samples == 0:
+                kind = MissReason.NO_POSITION
+                reason = f"no position from the vehicle during the {policy.window_s:g} s window"
+            else:
+                reason = (f"never within the tolerance of {policy.tolerance_m:.2f} m (yaw within "
+                          f"{math.degrees(policy.max_yaw_rad):.1f} deg) during the "
+                          f"{policy.window_s:g} s window; best {chooser.lowest_m:.2f} m")
+            self._record_missing(k, row_index, reason, kind=kind)
+            return
+        sample = self._sample(target, state)
         # a link loss inside raises _LinkLost; the retry at this row continues the same
         # capture (same sequence number, the image asked for by index first)
         result = self.camera.capture(k, poll=self._poll)
@@ -777,30 +932,36 @@ class Flight:
             self._record_missing(k, row_index, result.reason, unconfirmed=result.unconfirmed)
             return
         planned = _row_pose(row)
-        actual = self.alignment.to_cloud(state.pose) if state.pose is not None else None
-        pos_err = yaw_err = None
-        if actual is not None:
-            pos_err = math.dist((planned.x_m, planned.y_m, planned.z_m),
-                                (actual.x_m, actual.y_m, actual.z_m))
-            yaw_err = abs(wrap_pi(actual.yaw_rad - planned.yaw_rad))
+        actual = self.alignment.to_cloud(state.pose)
+        pos_err = math.dist((planned.x_m, planned.y_m, planned.z_m),
+                            (actual.x_m, actual.y_m, actual.z_m))
+        yaw_err = abs(wrap_pi(actual.yaw_rad - planned.yaw_rad))
         record = CaptureRecord(index=k, row=row_index, planned=planned, actual=actual,
                                position_error_m=pos_err, yaw_error_rad=yaw_err,
-                               time_s=state.time_boot_s or self.clock.now_s(),
-                               image_index=result.image_index, attempts=result.attempts)
+                               time_s=state.position_time_s or self.clock.now_s(),
+                               image_index=result.image_index, attempts=result.attempts,
+                               speed_m_s=sample.speed_m_s, accuracy_m=sample.accuracy_m,
+                               tolerance_m=policy.tolerance_m)
         self._captures.append(record)
         self.log.event("capture", index=k, row=row_index, image_index=result.image_index,
                        planned=_pose_dict(planned), actual=_pose_dict(actual),
-                       position_error_m=None if pos_err is None else round(pos_err, 4),
-                       yaw_error_rad=None if yaw_err is None else round(yaw_err, 5),
+                       position_error_m=round(pos_err, 4), yaw_error_rad=round(yaw_err, 5),
+                       speed_m_s=round(sample.speed_m_s, 4),
+                       score_m=round(policy.score_m(sample), 4),
+                       accuracy_m=None if sample.accuracy_m is None else round(
+                           sample.accuracy_m, 4),
+                       tolerance_m=round(policy.tolerance_m, 4),
+                       waited_s=round(sample.time_s - chooser.start_s, 3),
                        time_s=round(record.time_s, 3), confirmed_s=round(result.time_s, 3),
                        attempts=result.attempts, confirmation=result.source,
                        sequence=result.sequence)
 
     def _record_missing(self, k: int, row_index: int, reason: str,
-                        unconfirmed: bool = False) -> None:
-        self._missing.append(MissingCapture(k, row_index, reason))
-        self.log.event("capture_missing", index=k, row=row_index, reason=reason,
-                       unconfirmed=unconfirmed, time_s=self.clock.now_s())
+                        unconfirmed: bool = False,
+                        kind: MissReason = MissReason.NOT_CONFIRMED) -> None:
+        self._missing.append(MissingCapture(k, row_index, reason, unconfirmed, kind))
+        self.log.event("capture_missing", index=k, row=row_index, kind=kind.value,
+                       reason=reason, unconfirmed=unconfirmed, time_s=self.clock.now_s())
         self._note(f"capture {k + 1} (row {row_index}) missing: {reason}", 4)
         if self.vehicle.on_missing_capture == "abort":
             raise _Abort(Outcome.INCOMPLETE, f"capture {k + 1} (row {row_index}) missing "

@@ -18,7 +18,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from link.flight import FlightResult, Outcome
+from link.results import FlightResult, Outcome
 
 _SEVERITY_STYLE = {0: "bold red", 1: "bold red", 2: "bold red", 3: "red", 4: "yellow"}
 
@@ -91,8 +91,11 @@ def summary_table(result: FlightResult) -> Table:
     table.caption = (f"{done}/{todo} captures confirmed"
                      + (f" ({result.skipped_captures} done earlier)"
                         if result.skipped_captures else "")
-                     + f"; flight time {result.flight_time_s:.1f} s; vehicle "
-                     f"{result.vehicle_left}")
+                     + f"; flight time {result.flight_time_s:.1f} s"
+                     + ("" if result.max_cross_track_m is None else
+                        f"; max cross-track {result.max_cross_track_m:.2f} m"
+                        + (f" ({result.track_holds} holds)" if result.track_holds else ""))
+                     + f"; vehicle {result.vehicle_left}")
     return table
 
 
