@@ -63,18 +63,6 @@ SPEED_TOLERANCE_M_S = {"ardupilot": 0.15, "px4": 0.7}
 BOOKKEEPING_TOLERANCE_M = 0.08
 """The client's recorded capture pose vs the SITL's LOCAL_POSITION_NED at that moment:
 the same estimate, a few messages apart."""
-PX4_SETTLE = {"settle_position_m": 0.6, "settle_speed_m_s": 0.5}
-"""Until the capture policy of issue 9 lands, the client's 0.10 m / 0.05 m/s settle test is
-never met on PX4 SIH's wandering hover; these are what it can do."""
-
-
-def _config(tmp_path: Path, autopilot: str) -> Path:
-    data = yaml.safe_load(VEHICLE_YAML.read_text())
-    if autopilot == "px4":
-        data.update(PX4_SETTLE)
-    out = tmp_path / f"vehicle-{autopilot}.yaml"
-    out.write_text(yaml.safe_dump(data))
-    return out
 
 
 def _fly_args(sitl: Sitl) -> list[str]:
@@ -149,7 +137,7 @@ def sitl_flight(sitl: Sitl, tmp_path_factory: pytest.TempPathFactory
     tmp = tmp_path_factory.mktemp(f"sitl-{sitl.autopilot}")
     log_dir = tmp / "log"
     done = subprocess.run(
-        fly_cmd(log_dir, *_fly_args(sitl), config=_config(tmp, sitl.autopilot),
+        fly_cmd(log_dir, *_fly_args(sitl), config=VEHICLE_YAML,
                 path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=120)
     return done, log_dir
 
@@ -183,7 +171,7 @@ def test_stub_flies_the_mission_as_the_real_autopilot_does(sitl: Sitl, sitl_flig
     stub = subprocess.run(
         fly_cmd(stub_dir, "--dry-run", "--autopilot", sitl.autopilot, "--speedup", "20",
                 "--sim-arg=--like-real",
-                config=_config(tmp_path, sitl.autopilot), path=SITL_PATH),
+                config=VEHICLE_YAML, path=SITL_PATH),
         cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert stub.returncode == real.returncode == 0, stub.stdout[-2000:] + stub.stderr[-2000:]
     real_records, stub_records = flight_records(real_dir), flight_records(stub_dir)
@@ -196,7 +184,7 @@ def test_stub_flies_the_mission_as_the_real_autopilot_does(sitl: Sitl, sitl_flig
 
 def test_ctrl_c_mid_mission_lands(sitl: Sitl, tmp_path: Path):
     log_dir = tmp_path / "log"
-    client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=_config(tmp_path, sitl.autopilot),
+    client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=VEHICLE_YAML,
                            path=SITL_PATH), stdout=tmp_path / "out")
     try:
         wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"), 60,
@@ -218,7 +206,7 @@ def test_sigkill_then_resume_completes(sitl: Sitl, tmp_path: Path):
     an operator would; --resume then flies only the captures not yet confirmed."""
     set_param(sitl, *LOSS_FAILSAFE_LAND[sitl.autopilot])
     log_dir = tmp_path / "log"
-    config = _config(tmp_path, sitl.autopilot)
+    config = VEHICLE_YAML
     client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=config, path=SITL_PATH),
                    stdout=tmp_path / "first.out")
     try:
@@ -251,7 +239,7 @@ def test_no_camera_refused_before_take_off(autopilot: str, tmp_path: Path):
     naming the parameter to set; arming at all is a failure, found as soon as it happens."""
     log_dir = tmp_path / "log"
     with running_sitl(autopilot, SLOTS[autopilot][1], camera=False) as s:
-        client = popen(fly_cmd(log_dir, *_fly_args(s), config=_config(tmp_path, autopilot),
+        client = popen(fly_cmd(log_dir, *_fly_args(s), config=VEHICLE_YAML,
                                path=SITL_PATH), stdout=tmp_path / "out")
         try:
             wait_until(lambda: client.poll() is not None or log_has(
