@@ -206,7 +206,7 @@ def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
                also_cover_min_m: np.ndarray, also_cover_max_m: np.ndarray,
                view_min_m: np.ndarray | None = None,
                view_max_m: np.ndarray | None = None,
-               surround: Surround | None = None) -> Grid:
+               surround: Surround | None = None, free_space: bool = True) -> Grid:
     """Occupancy, occluders and free space.
 
     points_m (n, 3) the whole cloud; plane_index (k,) the plane's inliers (not
@@ -214,7 +214,9 @@ def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
     margin that holds every point able to matter for the clearance. ``view_min_m`` /
     ``view_max_m`` bound every view ray that will be tested (the cameras and the plane):
     occluders outside that box are left out of the ray tests (default: the whole grid).
-    ``surround`` is kept for the ray tests (see ``rays_blocked``).
+    ``surround`` is kept for the ray tests (see ``rays_blocked``). Without
+    ``free_space`` (a caller that only tests rays and clearance exactly), ``free`` is
+    left all False and its dilation is skipped.
 
     One pass over the cloud: each point's voxel index is computed once (column by
     column, truncation of non-negative values); occupancy is a flat boolean scatter, no
@@ -245,12 +247,18 @@ def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
         columns.append(scaled)
     wide = np.int64 if int(np.prod(shape)) >= 2 ** 31 else np.int32
 
-    def voxel_of(index: np.ndarray) -> np.ndarray:
-        ix, iy, iz = (c[index].astype(wide) for c in columns)
-        return (ix * wide(shape[1]) + iy) * wide(shape[2]) + iz
+    def voxel_of(index: np.ndarray | None) -> np.ndarray:
+        """Flat voxel keys of the points at ``index`` (None: every point)."""
+        ix, iy, iz = (c.astype(wide) if index is None else c[index].astype(wide)
+                      for c in columns)
+        ix *= wide(shape[1])
+        ix += iy
+        ix *= wide(shape[2])
+        ix += iz
+        return ix
 
     occupied = np.zeros(int(np.prod(shape)), dtype=bool)
-    occupied[voxel_of(np.flatnonzero(inside))] = True
+    occupied[voxel_of(None if inside.all() else np.flatnonzero(inside))] = True
     in_view &= inside
     in_view[np.asarray(plane_index, dtype=np.int64)] = False  # the plane's own points
     chosen = np.flatnonzero(in_view)
@@ -258,17 +266,24 @@ def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
     occluder = np.zeros_like(occupied)
     occluder[keys] = True
     order = _voxel_order(keys)
-    occluder_points = np.take(points, chosen[order], axis=0)
+    # row gathers: np.take is fastest on C-ordered rows, fancy indexing on columns
+    occluder_points = (np.take(points, chosen[order], axis=0) if points.flags.c_contiguous
+                       else points[chosen[order]])
     keys = keys[order].astype(np.int64)
     occupied = occupied.reshape(shape)
     occluder = occluder.reshape(shape)
-    need = clearance_m + 2 * half_diag + step / 2
-    near = ndimage.maximum_filter(occupied, size=2 * _cube_half(need, voxel_m) + 1,
-                                  mode="constant", cval=False)
-    centres = [lo[a] + (np.arange(shape[a]) + 0.5) * voxel_m for a in range(3)]
-    in_volume = [(c >= flight_min_m[a]) & (c <= flight_max_m[a]) for a, c in enumerate(centres)]
-    volume = in_volume[0][:, None, None] & in_volume[1][None, :, None] & in_volume[2][None, None]
-    free = volume & ~near
+    if free_space:
+        need = clearance_m + 2 * half_diag + step / 2
+        near = ndimage.maximum_filter(occupied, size=2 * _cube_half(need, voxel_m) + 1,
+                                      mode="constant", cval=False)
+        centres = [lo[a] + (np.arange(shape[a]) + 0.5) * voxel_m for a in range(3)]
+        in_volume = [(c >= flight_min_m[a]) & (c <= flight_max_m[a])
+                     for a, c in enumerate(centres)]
+        volume = (in_volume[0][:, None, None] & in_volume[1][None, :, None]
+                  & in_volume[2][None, None])
+        free = volume & ~near
+    else:
+        free = np.zeros_like(occupied)
     for a in (occupied, occluder, free, keys, occluder_points):
         a.setflags(write=False)
     return Grid(lo, voxel_m, occupied, occluder, free, np.asarray(flight_min_m, float),

@@ -11,6 +11,7 @@ right-handed.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,6 +68,16 @@ class Plane:
         return np.column_stack([d @ self.u, d @ self.v, d @ self.normal])
 
 
+def box_bounds_m(box: OrientedBox) -> tuple[np.ndarray, np.ndarray]:
+    """(3,), (3,) the axis-aligned bounds of the oriented box (turned by yaw)."""
+    lo, hi = np.array(box.min_m), np.array(box.max_m)
+    centre = (lo + hi) / 2
+    half = (hi - lo) / 2
+    c, s = abs(math.cos(box.yaw_rad)), abs(math.sin(box.yaw_rad))
+    reach = np.array([c * half[0] + s * half[1], s * half[0] + c * half[1], half[2]])
+    return centre - reach, centre + reach
+
+
 def box_mask(points_m: np.ndarray, box: OrientedBox) -> np.ndarray:
     """(n,) bool: which points lie in the oriented box (turned by yaw about its centre).
 
@@ -77,9 +88,7 @@ def box_mask(points_m: np.ndarray, box: OrientedBox) -> np.ndarray:
     centre = (lo + hi) / 2
     half = (hi - lo) / 2
     c, s = np.cos(box.yaw_rad), np.sin(box.yaw_rad)
-    reach = np.array([abs(c) * half[0] + abs(s) * half[1], abs(s) * half[0] + abs(c) * half[1],
-                      half[2]])
-    mask = in_box(points_m, centre - reach, centre + reach)
+    mask = in_box(points_m, *box_bounds_m(box))
     index = np.flatnonzero(mask)
     d = points_m[index] - centre
     local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])

@@ -30,12 +30,18 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from mission.clearance import ClearanceIndex, bounds_m, clearance_index, segment_clearance_m
+from mission.clearance import (
+    ClearanceIndex,
+    bounds_m,
+    clearance_index,
+    in_box,
+    segment_clearance_m,
+)
 from mission.config import MissionConfig
 from planner import constraints as C
 from planner.cells import PlaneSamples, members_of, sample_plane
 from planner.grid import Grid, build_grid, default_flight_volume, rays_blocked
-from planner.plane import Plane, fit_plane
+from planner.plane import Plane, box_bounds_m, fit_plane
 
 NAMES = {**C.NAMES, "P6": "overlap", "P8": "image groups", "coverage": "coverage",
          "volume": "flight volume"}
@@ -182,13 +188,24 @@ class _Context:
 
 def _context(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
              capture: np.ndarray, yaw_rad: np.ndarray, settings: VerifySettings) -> _Context:
-    """Rebuild plane, grid and clearance index from the cloud alone (not the planner's)."""
+    """Rebuild plane, grid and clearance index from the cloud alone (not the planner's).
+
+    Only the points near the path and the box can matter (clearance within
+    ``clearance_m + voxel`` of a waypoint, occluders between a camera and the plane, the
+    plane's own points), so the cloud is cropped once to the path's and the box's bounds
+    plus ``clearance_m`` and two voxels; the plane fit sees the same box points in the
+    same order, hence the same plane. The flight volume comes from the whole cloud."""
     p = config.planner
-    plane = fit_plane(points_m, config.box, p, np.random.default_rng(settings.seed))
     if p.flight_volume_min_m is not None:
         fmin, fmax = np.array(p.flight_volume_min_m), np.array(p.flight_volume_max_m)
     else:
         fmin, fmax = default_flight_volume(points_m, p.clearance_m)
+    box_lo, box_hi = box_bounds_m(config.box)
+    margin = p.clearance_m + 2 * p.voxel_size_m
+    crop_lo = np.minimum(waypoints_m.min(axis=0), box_lo) - margin
+    crop_hi = np.maximum(waypoints_m.max(axis=0), box_hi) + margin
+    points_m = points_m[in_box(points_m, crop_lo, crop_hi)]
+    plane = fit_plane(points_m, config.box, p, np.random.default_rng(settings.seed))
     inliers = points_m[plane.inlier_index]
     inlier_lo, inlier_hi = bounds_m(inliers)
     cameras = waypoints_m[capture] if capture.any() else waypoints_m
@@ -196,7 +213,7 @@ def _context(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarra
     surround = C.occlusion_surround(plane, samples, p.voxel_size_m, p.ransac_distance_m)
     grid = build_grid(points_m, plane.inlier_index, p.voxel_size_m, p.clearance_m, fmin, fmax,
                       inlier_lo, inlier_hi, np.minimum(cameras.min(axis=0), inlier_lo),
-                      np.maximum(cameras.max(axis=0), inlier_hi), surround)
+                      np.maximum(cameras.max(axis=0), inlier_hi), surround, free_space=False)
     reach = p.clearance_m + grid.voxel_m
     index = clearance_index(points_m, waypoints_m.min(axis=0), waypoints_m.max(axis=0), reach)
     return _Context(config, plane, samples, grid, index, inliers, waypoints_m[capture],
@@ -353,27 +370,31 @@ def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
     if k == 0 or n == 0:
         return covered
     uv = plane.to_plane(points)[:, :2]
-    # candidate pairs: the point near the image's centre on the plane (generous)
+    # candidate pairs: the point near the image's centre on the plane (generous), and
+    # within the range at which the GSD can still be met (gsd >= range * pitch / f, so
+    # no point farther than max_gsd * f / pitch is covered: the window drops none)
     pairs_i, pairs_j = [], []
     order = np.argsort(uv[:, 0])
     su = uv[order, 0]
     th, tv = math.tan(cam.hfov_rad / 2), math.tan(cam.vfov_rad / 2)
     reach = np.linalg.norm(pos - plane.to_world(plane.to_plane(pos)[:, :2]), axis=1)
     centre = plane.to_plane(pos)[:, :2]
+    gsd_range = p.max_gsd_m * cam.focal_length_m / cam.pixel_pitch_m
+    near, far = cam.depth_of_field_m()
     for j in range(k):
-        span = 2 * reach[j] * max(th, tv) + 1.0
+        span = min(2 * reach[j] * max(th, tv) + 1.0, gsd_range)
         a, b = np.searchsorted(su, [centre[j, 0] - span, centre[j, 0] + span])
         cand = order[a:b]
         cand = cand[np.abs(uv[cand, 1] - centre[j, 1]) <= span]
-        pairs_i.append(cand)
-        pairs_j.append(np.full(len(cand), j))
+        # the image's own tests, one camera at a time (no (pairs, 3) temporaries)
+        proj = C.project(np.broadcast_to(pos[j], (len(cand), 3)), np.full(len(cand), yaw[j]),
+                         points[cand], plane.normal)
+        good = (C.in_frame(proj, cam) & (C.gsd_m(proj, cam) <= p.max_gsd_m)
+                & (proj.depth_m >= near) & (proj.depth_m <= far))
+        pairs_i.append(cand[good])
+        pairs_j.append(np.full(int(good.sum()), j))
     pi = np.concatenate(pairs_i)
     pj = np.concatenate(pairs_j)
-    proj = C.project(pos[pj], yaw[pj], points[pi], plane.normal)
-    near, far = cam.depth_of_field_m()
-    good = (C.in_frame(proj, cam) & (C.gsd_m(proj, cam) <= p.max_gsd_m)
-            & (proj.depth_m >= near) & (proj.depth_m <= far))
-    pi, pj = pi[good], pj[good]
     skip = C.occlusion_skip_m(p.ransac_distance_m)
     settings = C.OcclusionSettings()
     # round by round: each point's next candidate image until one sees it

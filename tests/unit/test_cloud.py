@@ -58,7 +58,7 @@ Z_UP = CloudSource(path="x", up_axis="+z")
 def test_ply_reads_as_open3d_does(tmp_path, fmt, xyz):
     path = _ply(tmp_path / "c.ply", fmt, xyz)
     got = read_cloud(path, Z_UP)
-    assert got.dtype == np.float64 and got.flags.c_contiguous and got.shape == (1000, 3)
+    assert got.dtype == np.float64 and got.flags.f_contiguous and got.shape == (1000, 3)
     if fmt != "binary_big_endian":  # open3d has no big-endian reader to compare with
         assert np.array_equal(got, _open3d(path))
     expected = POINTS.astype(np.float32) if xyz == "float" else POINTS
