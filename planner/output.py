@@ -99,6 +99,7 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
         "candidates_evaluated": plan.poses.candidates,
         "tour": {"order": plan.tour.order.tolist(), "weight_m": plan.tour.length_m,
                  "blocked_pairs": plan.tour.blocked_pairs, "searches": plan.tour.searches,
+                 "searches_gave_up": plan.tour.gave_up,
                  "straight_line_ordered_path_m": straight_tour_m,
                  "note": "node 0 is the start, node i is pose i - 1"},
         "path": {"length_m": plan.path.length_m, "rows": len(plan.path.waypoints_m),

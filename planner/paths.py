@@ -10,6 +10,7 @@ then joins each waypoint to the farthest later one it can see.
 
 from __future__ import annotations
 
+import enum
 import heapq
 import math
 from dataclasses import dataclass
@@ -31,6 +32,28 @@ class SearchSettings:
     detour_radii: tuple[float, ...] = (1.0, 2.0, 3.0, 4.5)
     """Before a search, one-via-point detours are tried: via points this many
     clearances (at least a voxel) from the segment's midpoint, in 26 directions."""
+
+
+class SearchStatus(enum.Enum):
+    """Why a path search stopped (as OMPL's planner status says it)."""
+
+    FOUND = "found"
+    """A collision-free polyline joins the two ends."""
+    INFEASIBLE = "infeasible"
+    """Every voxel reachable from the start was expanded (or an end lies off the grid):
+    there is no path on the grid inside the flight volume."""
+    GAVE_UP = "gave up"
+    """The search stopped at ``max_expansions``: a path may exist, none was found."""
+
+
+@dataclass(frozen=True, slots=True)
+class PathSearch:
+    """The outcome of one search: status, the polyline (p, 3) when found, and how many
+    voxels were expanded (0 when the straight line or a one-via-point detour did)."""
+
+    status: SearchStatus
+    path_m: np.ndarray | None
+    expansions: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,8 +126,8 @@ def quick_detour(grid: Grid, exact: ClearanceIndex | None, a_m: np.ndarray, b_m:
 
 def theta_star(grid: Grid, exact: ClearanceIndex | None, start_m: np.ndarray,
                goal_m: np.ndarray,
-               settings: SearchSettings = SearchSettings()) -> np.ndarray | None:
-    """(p, 3) collision-free polyline from start to goal, or None when there is none.
+               settings: SearchSettings = SearchSettings()) -> PathSearch:
+    """A collision-free polyline from start to goal, and why the search stopped.
 
     Start and goal must themselves keep epsilon (poses satisfy P1). The straight line
     and one-via-point detours are tried first; a detour found that way is not always
@@ -113,16 +136,16 @@ def theta_star(grid: Grid, exact: ClearanceIndex | None, start_m: np.ndarray,
     start_m = np.asarray(start_m, dtype=float)
     goal_m = np.asarray(goal_m, dtype=float)
     if segments_clear(grid, exact, start_m[None], goal_m[None])[0]:
-        return np.stack([start_m, goal_m])
+        return PathSearch(SearchStatus.FOUND, np.stack([start_m, goal_m]), 0)
     detour = quick_detour(grid, exact, start_m, goal_m, settings)
     if detour is not None:
-        return detour
+        return PathSearch(SearchStatus.FOUND, detour, 0)
     nx, ny, nz = grid.shape
     sx, sy = ny * nz, nz
     si = grid.index_of(start_m[None])[0]
     gi = grid.index_of(goal_m[None])[0]
     if not (grid.in_grid(si) and grid.in_grid(gi)):
-        return None
+        return PathSearch(SearchStatus.INFEASIBLE, None, 0)
     s_node = int((si[0] * ny + si[1]) * nz + si[2])
     g_node = int((gi[0] * ny + gi[1]) * nz + gi[2])
     free = grid.free.ravel().tobytes()
@@ -184,11 +207,11 @@ def theta_star(grid: Grid, exact: ClearanceIndex | None, start_m: np.ndarray,
             while chain[-1] != s_node:
                 chain.append(parent[chain[-1]])
             points = np.array([position(n) for n in reversed(chain)])
-            return shortcut(grid, exact, points)
+            return PathSearch(SearchStatus.FOUND, shortcut(grid, exact, points), expansions)
         closed.add(s)
         expansions += 1
         if expansions > settings.max_expansions:
-            return None
+            return PathSearch(SearchStatus.GAVE_UP, None, expansions)
         ps = parent[s]
         p_pos = position(ps)
         ix, rest = divmod(s, sx)
@@ -205,7 +228,7 @@ def theta_star(grid: Grid, exact: ClearanceIndex | None, start_m: np.ndarray,
                 g[n] = cand
                 parent[n] = ps
                 heapq.heappush(heap, (cand + h(n), n))
-    return None
+    return PathSearch(SearchStatus.INFEASIBLE, None, expansions)
 
 
 def build_flight_path(grid: Grid, exact: ClearanceIndex | None, nodes_m: np.ndarray,
@@ -215,7 +238,8 @@ def build_flight_path(grid: Grid, exact: ClearanceIndex | None, nodes_m: np.ndar
     """Join the tour ``order`` (node 0 = the start, node i = pose i - 1) leg by leg.
 
     ``detours`` holds polylines the tour stage already searched (key (i, j), i < j).
-    No path between two consecutive nodes is an ``InputError`` naming them.
+    No path between two consecutive nodes is an ``InputError`` naming them, and saying
+    whether none exists or the search gave up at its limit.
     """
     points = [nodes_m[order[0]]]
     yaws = [home_yaw_rad]
@@ -228,10 +252,15 @@ def build_flight_path(grid: Grid, exact: ClearanceIndex | None, nodes_m: np.ndar
         if key in detours:
             line = detours[key] if a < b else detours[key][::-1]
         else:
-            line = theta_star(grid, exact, nodes_m[a], nodes_m[b], settings)
-        if line is None:
-            raise InputError(f"no collision-free path from {names[a]} to {names[b]} inside "
-                             "the flight volume")
+            search = theta_star(grid, exact, nodes_m[a], nodes_m[b], settings)
+            if search.status is SearchStatus.GAVE_UP:
+                raise InputError(f"no path found from {names[a]} to {names[b]}: the search "
+                                 f"gave up after {search.expansions:,} expanded voxels "
+                                 "(SearchSettings.max_expansions); a path may exist")
+            if search.status is SearchStatus.INFEASIBLE:
+                raise InputError(f"no collision-free path from {names[a]} to {names[b]} "
+                                 "inside the flight volume")
+            line = search.path_m
         target_yaw = home_yaw_rad if b == 0 else float(yaw_rad[b - 1])
         for p in line[1:-1]:
             points.append(p)

@@ -33,8 +33,9 @@ from scipy.sparse.csgraph import shortest_path
 from scipy.spatial import cKDTree
 
 from mission.clearance import ClearanceIndex
+from mission.errors import InputError
 from planner.grid import Grid, segments_clear
-from planner.paths import SearchSettings, polyline_length_m, theta_star
+from planner.paths import SearchSettings, SearchStatus, polyline_length_m, theta_star
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,7 +71,8 @@ class Tour:
     """order (n + 1,) node indices from 0 (the start) back to 0; nodes_m (n, 3);
     distance_m (n, n) sparse (CSR) weights of the candidate pairs (m; symmetric);
     detours Theta* polylines of blocked pairs; blocked_pairs and searches counts;
-    length_m the tour's weight (m)."""
+    length_m the tour's weight (m); gave_up the searches stopped at their expansion
+    limit (weighted as unreachable like infeasible pairs, but a path may exist)."""
 
     order: np.ndarray
     nodes_m: np.ndarray
@@ -79,6 +81,7 @@ class Tour:
     blocked_pairs: int = 0
     searches: int = 0
     length_m: float = 0.0
+    gave_up: int = 0
 
 
 def euclidean_matrix(nodes_m: np.ndarray) -> np.ndarray:
@@ -275,20 +278,21 @@ def plan_tour(grid: Grid, exact: ClearanceIndex | None, nodes_m: np.ndarray,
     big = settings.unreachable_factor * max(float(length.max()), 1.0)
     weight = np.where(clear, length, np.nan)
     detours: dict[tuple[int, int], np.ndarray] = {}
-    searches = 0
+    searches = gave_up = 0
     for e in np.flatnonzero(~clear & near):
         i, j = int(a[e]), int(b[e])
         searches += 1
-        line = theta_star(grid, exact, nodes_m[i], nodes_m[j], search)
-        if line is None:
+        found = theta_star(grid, exact, nodes_m[i], nodes_m[j], search)
+        if found.status is not SearchStatus.FOUND:
+            gave_up += found.status is SearchStatus.GAVE_UP
             weight[e] = big
             continue
-        detours[(i, j)] = line
-        weight[e] = polyline_length_m(line)
+        detours[(i, j)] = found.path_m
+        weight[e] = polyline_length_m(found.path_m)
     known = ~np.isnan(weight)  # far blocked pairs: their route through the graph
     order, graph = order_nodes(nodes_m, a[known], b[known], weight[known], big, settings)
     return Tour(order, nodes_m, graph, detours, int((~clear).sum()), searches,
-                tour_length_m(order, _route_lookup(graph, order, big)))
+                tour_length_m(order, _route_lookup(graph, order, big)), gave_up)
 
 
 def _route_lookup(graph: csr_matrix, order: np.ndarray, big: float) -> csr_matrix:
@@ -326,6 +330,6 @@ def straight_line_path_m(plan) -> float | None:
         path = build_flight_path(plan.grid, plan.exact, nodes, order,
                                  plan.poses.poses.yaw_rad, plan.home_yaw_rad, plan.tour.detours,
                                  plan.names)
-    except Exception:  # noqa: BLE001 - a comparison only: no path means no number
+    except InputError:  # no path (none exists, or the search gave up): no number
         return None
     return path.length_m
