@@ -120,7 +120,8 @@ def _coverage_findings(path: MissionPath, mission: MissionConfig, points: Any,
                         f"planner verification: {f}") for f in result.failures]
     findings.append(Finding("info", "coverage", None, f"{result.coverage:.2%} of "
                             f"{result.total_points} plane points in the box seen by an image "
-                            f"({result.covered_points} covered)"))
+                            f"({result.covered_points} covered; sampling error "
+                            f"+-{result.coverage_error:.2%} at 99.9 % confidence)"))
     return findings
 
 

@@ -113,6 +113,7 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
             "failures": [{**asdict(f), "margin": _num(f.margin), "message": str(f)}
                          for f in verification.failures],
             "coverage": verification.coverage,
+            "coverage_error": verification.coverage_error,
             "covered_points": verification.covered_points,
             "tested_points": verification.total_points,
             "image_groups": verification.components,

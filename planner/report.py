@@ -21,7 +21,8 @@ def summary_table(document: dict) -> Table:
     table.add_row("rejected cells", "; ".join(r["detail"] for r in document["rejected"])
                   or "none")
     if ver:
-        table.add_row("coverage", f"{ver['coverage']:.2%} (every point ray-tested)")
+        table.add_row("coverage", f"{ver['coverage']:.2%} +- {ver['coverage_error']:.2%} "
+                      f"({ver['tested_points']:,} plane points ray-tested, 99.9 % confidence)")
         table.add_row("verification", "passed" if ver["passed"] else
                       "FAILED: " + "; ".join(f["message"] for f in ver["failures"][:3]))
     if poses:

@@ -84,7 +84,10 @@ class VerifySettings:
     """How thoroughly coverage is measured."""
 
     coverage_points: int = 60_000
-    """Plane points (a seeded random subsample of the inliers) coverage is measured on."""
+    """Plane points (a seeded random subsample of the inliers) coverage is measured on;
+    all of them when the plane has fewer."""
+    confidence_z: float = 3.29
+    """Normal quantile of the stated sampling error (3.29: 99.9 % two-sided)."""
     seed: int = 0
     """Seed of that subsample and of the plane fit."""
     required_coverage: float = 0.995
@@ -107,6 +110,9 @@ class Verification:
     total_points: int
     footprints_uv_m: np.ndarray
     failures: tuple[Failure, ...] = field(default_factory=tuple)
+    coverage_error: float = 0.0
+    """Sampling error of ``coverage``: half-width of its Wilson interval at
+    ``VerifySettings.confidence_z`` (0 when every plane point was tested)."""
 
     @property
     def passed(self) -> bool:
@@ -322,10 +328,30 @@ def check_overlap(ctx: _Context) -> tuple[np.ndarray, np.ndarray, int, list[Fail
     return foot, overlap_ok, components, failures
 
 
+def sampling_error(covered: int, tested: int, population: int, z: float) -> float:
+    """Half-width of the Wilson score interval of the share ``covered / tested`` of a
+    simple random sample of ``population`` points (finite-population corrected; 0 when
+    the sample is the population). Unlike the normal interval it stays honest near 100 %.
+
+    >>> round(sampling_error(59_970, 60_000, 800_000, 3.29), 5)
+    0.00038
+    >>> sampling_error(10, 10, 10, 3.29)
+    0.0
+    """
+    if tested == 0 or tested >= population:
+        return 0.0
+    p = covered / tested
+    n = tested / ((population - tested) / max(population - 1, 1))  # effective size
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    return float(max(abs(centre + half - p), abs(p - (centre - half))))
+
+
 def check_coverage(ctx: _Context, settings: VerifySettings
                    ) -> tuple[float, int, int, list[Failure]]:
     """P7 as coverage: the share of (a seeded subsample of) the plane's points some image
-    sees; returns (coverage, covered, tested, failures)."""
+    sees; returns (coverage, covered, tested, failures). The pass rule is on the sampled
+    share itself, as before; its sampling error is ``sampling_error``."""
     total = len(ctx.inliers)
     rng = np.random.default_rng(settings.seed)
     pick = rng.choice(total, size=min(total, settings.coverage_points), replace=False)
@@ -357,8 +383,9 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
     coverage, covered, tested, coverage_failures = check_coverage(ctx, settings)
     failures = (seg_failures + volume_failures + image_failures + overlap_failures
                 + coverage_failures)
+    error = sampling_error(covered, tested, len(ctx.inliers), settings.confidence_z)
     return Verification(margins, seg, overlap_ok, components, coverage, covered, tested, foot,
-                        tuple(failures))
+                        tuple(failures), coverage_error=error)
 
 
 def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,

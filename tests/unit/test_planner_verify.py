@@ -126,3 +126,20 @@ def test_each_check_is_its_own_function(wall):
     assert covered / tested == coverage and not failures
     tight = dataclasses.replace(settings, required_coverage=1.0 + 1e-6)
     assert V.check_coverage(ctx, tight)[3][0].constraint == "coverage"
+
+
+def test_the_sampled_coverage_is_within_its_stated_error(wall):
+    points, cfg, fp, views = wall
+    rows = np.flatnonzero(fp.capture)
+    keep = np.ones(len(fp.waypoints_m), dtype=bool)
+    keep[rows[::2]] = False  # every other image: partial coverage
+    picked = np.isin(rows, np.flatnonzero(keep))
+    args = (points, cfg, fp.waypoints_m[keep], fp.capture[keep], fp.yaw_rad[keep],
+            (views[0][picked], views[1][picked]))
+    full = V.verify_plan(*args, settings=V.VerifySettings(coverage_points=10**9))
+    assert full.coverage_error == 0.0 and 0.3 < full.coverage < 0.99
+    for seed in range(3):
+        sampled = V.verify_plan(*args, settings=V.VerifySettings(coverage_points=3000,
+                                                                  seed=seed))
+        assert sampled.total_points == 3000 and 0.005 < sampled.coverage_error < 0.05
+        assert abs(sampled.coverage - full.coverage) <= sampled.coverage_error
