@@ -83,9 +83,10 @@ class Failure:
 class VerifySettings:
     """How thoroughly coverage is measured."""
 
-    coverage_points: int = 60_000
+    coverage_points: int = 30_000
     """Plane points (a seeded random subsample of the inliers) coverage is measured on;
-    all of them when the plane has fewer."""
+    all of them when the plane has fewer, or when the verdict is within the sample's
+    error (about +-0.05 % at 99.9 % confidence for a coverage near 99.95 %)."""
     confidence_z: float = 3.29
     """Normal quantile of the stated sampling error (3.29: 99.9 % two-sided)."""
     seed: int = 0
@@ -350,20 +351,31 @@ def sampling_error(covered: int, tested: int, population: int, z: float) -> floa
 def check_coverage(ctx: _Context, settings: VerifySettings
                    ) -> tuple[float, int, int, list[Failure]]:
     """P7 as coverage: the share of (a seeded subsample of) the plane's points some image
-    sees; returns (coverage, covered, tested, failures). The pass rule is on the sampled
-    share itself, as before; its sampling error is ``sampling_error``."""
+    sees; returns (coverage, covered, tested, failures).
+
+    The pass rule is on the sampled share; when ``required_coverage`` lies within the
+    sample's error (``sampling_error`` at ``confidence_z``) the remaining points are
+    tested too, so a borderline verdict is exact and any other is right at that
+    confidence."""
     total = len(ctx.inliers)
     rng = np.random.default_rng(settings.seed)
     pick = rng.choice(total, size=min(total, settings.coverage_points), replace=False)
-    test = ctx.inliers[pick]
-    covered = _covered(test, ctx.plane, ctx.positions_m, ctx.yaw_rad, ctx.grid, ctx.config)
-    coverage = float(covered.mean()) if len(test) else 0.0
+
+    def seen(index: np.ndarray) -> np.ndarray:
+        return _covered(ctx.inliers[index], ctx.plane, ctx.positions_m, ctx.yaw_rad,
+                        ctx.grid, ctx.config)
+
+    covered = seen(pick)
+    error = sampling_error(int(covered.sum()), len(covered), total, settings.confidence_z)
+    if len(pick) < total and abs(covered.mean() - settings.required_coverage) <= error:
+        covered = np.concatenate([covered, seen(np.setdiff1d(np.arange(total), pick))])
+    coverage = float(covered.mean()) if len(covered) else 0.0
     failures = []
     if coverage < settings.required_coverage:
         failures.append(Failure("coverage", "plan", None, None,
                                 coverage - settings.required_coverage, UNITS["coverage"],
                                 f"{coverage:.2%} < {settings.required_coverage:.1%}"))
-    return coverage, int(covered.sum()), len(test), failures
+    return coverage, int(covered.sum()), len(covered), failures
 
 
 def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,

@@ -36,7 +36,7 @@ def test_the_plan_passes_with_and_without_views(wall):
         result = _verify(wall, views=views)
         assert result.passed, [str(f) for f in result.failures]
         assert result.coverage >= 0.995 and result.components == 1
-        assert result.total_points == min(60_000, result.total_points)
+        assert result.total_points == min(30_000, result.total_points)
 
 
 def test_an_image_looking_away_fails_with_its_row_and_margins(wall):
@@ -143,3 +143,14 @@ def test_the_sampled_coverage_is_within_its_stated_error(wall):
                                                                   seed=seed))
         assert sampled.total_points == 3000 and 0.005 < sampled.coverage_error < 0.05
         assert abs(sampled.coverage - full.coverage) <= sampled.coverage_error
+
+
+def test_a_borderline_coverage_is_measured_on_every_point(wall):
+    points, cfg, fp, views = wall
+    settings = V.VerifySettings(coverage_points=3000)
+    ctx = V._context(points, cfg, fp.waypoints_m, fp.capture, fp.yaw_rad, settings)
+    coverage, covered, tested, _ = V.check_coverage(ctx, settings)
+    assert tested == 3000
+    near = dataclasses.replace(settings, required_coverage=coverage)  # right at the verdict
+    coverage, covered, tested, _ = V.check_coverage(ctx, near)
+    assert tested == len(ctx.inliers) > 3000
