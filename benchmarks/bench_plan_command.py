@@ -184,16 +184,25 @@ def _bare_open3d_read(cloud: Path) -> float:
     return time.perf_counter() - t
 
 
+_PEAK = """
+import atexit, runpy, sys
+out, *args = sys.argv[1:]
+def hwm():
+    with open("/proc/self/status") as status, open(out, "w") as f:
+        f.write(next(line.split()[1] for line in status if line.startswith("VmHWM")))
+atexit.register(hwm)
+sys.argv = ["plan-mission", *args]
+runpy.run_module("planner.cli", run_name="__main__", alter_sys=True)
+"""
+
+
 def _peak_mb(config: Path, out: Path) -> float:
-    """Peak resident MB of one ``plan-mission`` process (its ru_maxrss)."""
-    argv = [sys.executable, "-m", "planner.cli", "--config", str(config), "--out", str(out)]
-    child = subprocess.Popen(argv, env=_env(), cwd=REPO, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
-    _, status, usage = os.wait4(child.pid, 0)
-    child.returncode = os.waitstatus_to_exitcode(status)
-    if child.returncode != 0:
-        raise RuntimeError(f"plan-mission exited {child.returncode}")
-    return usage.ru_maxrss / 1024
+    """Peak resident MB of one ``plan-mission`` process: its own VmHWM at exit (the
+    children's ru_maxrss would count this process's memory, inherited at fork)."""
+    report = out.with_suffix(".hwm")
+    subprocess.run([sys.executable, "-c", _PEAK, str(report), "--config", str(config),
+                    "--out", str(out)], env=_env(), cwd=REPO, capture_output=True, check=True)
+    return int(report.read_text()) / 1024
 
 
 def main() -> int:

@@ -194,6 +194,33 @@ def _voxel_order(keys: np.ndarray) -> np.ndarray:
     return low[high]
 
 
+_CHUNK_POINTS = 1 << 16
+"""Points per chunk of ``build_grid``'s pass: its temporaries (a few MB) stay in cache."""
+
+
+def _chunk_voxels(points: np.ndarray, lo: np.ndarray, voxel_m: float, shape: tuple[int, ...],
+                  view_lo: np.ndarray, view_hi: np.ndarray, wide: type
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For (c, 3) points: (c,) in the grid, (c,) in the grid and the view box, and their
+    flat voxel keys (meaningful where in the grid)."""
+    inv = 1.0 / voxel_m
+    inside = np.ones(len(points), dtype=bool)
+    in_view = np.ones(len(points), dtype=bool)
+    keys = np.zeros(len(points), dtype=wide)
+    for a in range(3):
+        column = points[:, a]
+        in_view &= column >= view_lo[a]
+        in_view &= column <= view_hi[a]
+        scaled = column - lo[a]
+        scaled *= inv
+        inside &= scaled >= 0
+        inside &= scaled < shape[a]
+        keys *= wide(shape[a])
+        keys += np.where(inside, scaled, 0).astype(wide)
+    in_view &= inside
+    return inside, in_view, keys
+
+
 def default_flight_volume(points_m: np.ndarray, clearance_m: float) -> tuple[np.ndarray,
                                                                              np.ndarray]:
     """The cloud's bounding box less the clearance on every side."""
@@ -218,10 +245,11 @@ def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
     ``free_space`` (a caller that only tests rays and clearance exactly), ``free`` is
     left all False and its dilation is skipped.
 
-    One pass over the cloud: each point's voxel index is computed once (column by
-    column, truncation of non-negative values); occupancy is a flat boolean scatter, no
-    ``np.unique``; only the occluders inside the view box are sorted by voxel (for the
-    exact ray tests); free space is a cube dilation of the occupancy (see the module).
+    One pass over the cloud, in chunks that stay in cache: each point's voxel index is
+    computed once (column by column, truncation of non-negative values); occupancy is a
+    flat boolean scatter, no ``np.unique``; only the occluders inside the view box are
+    sorted by voxel (for the exact ray tests); free space is a cube dilation of the
+    occupancy (see the module).
     """
     step = voxel_m / 2
     half_diag = voxel_m * math.sqrt(3) / 2
@@ -230,39 +258,26 @@ def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
     hi = np.maximum(flight_max_m, also_cover_max_m) + reach
     shape = tuple(int(s) for s in np.ceil((hi - lo) / voxel_m).astype(int))
     points = np.asarray(points_m, dtype=float)
-    inv = 1.0 / voxel_m
-    inside = np.ones(len(points), dtype=bool)
-    in_view = np.ones(len(points), dtype=bool)
-    if view_min_m is not None:
-        view_lo = (np.asarray(view_min_m) - voxel_m - lo) * inv
-        view_hi = (np.asarray(view_max_m) + voxel_m - lo) * inv
-    columns = []
-    for a in range(3):
-        scaled = (points[:, a] - lo[a]) * inv
-        inside &= scaled >= 0
-        inside &= scaled < shape[a]
-        if view_min_m is not None:
-            in_view &= scaled >= view_lo[a]
-            in_view &= scaled <= view_hi[a]
-        columns.append(scaled)
-    wide = np.int64 if int(np.prod(shape)) >= 2 ** 31 else np.int32
-
-    def voxel_of(index: np.ndarray | None) -> np.ndarray:
-        """Flat voxel keys of the points at ``index`` (None: every point)."""
-        ix, iy, iz = (c.astype(wide) if index is None else c[index].astype(wide)
-                      for c in columns)
-        ix *= wide(shape[1])
-        ix += iy
-        ix *= wide(shape[2])
-        ix += iz
-        return ix
-
     occupied = np.zeros(int(np.prod(shape)), dtype=bool)
-    occupied[voxel_of(None if inside.all() else np.flatnonzero(inside))] = True
-    in_view &= inside
-    in_view[np.asarray(plane_index, dtype=np.int64)] = False  # the plane's own points
-    chosen = np.flatnonzero(in_view)
-    keys = voxel_of(chosen)
+    wide = np.int64 if len(occupied) >= 2 ** 31 else np.int32
+    if view_min_m is not None:
+        view_lo = np.asarray(view_min_m) - voxel_m
+        view_hi = np.asarray(view_max_m) + voxel_m
+    else:
+        view_lo, view_hi = np.full(3, -np.inf), np.full(3, np.inf)
+    not_plane = np.ones(len(points), dtype=bool)
+    not_plane[np.asarray(plane_index, dtype=np.int64)] = False  # the plane's own points
+    chosen_parts, key_parts = [], []
+    for start in range(0, len(points), _CHUNK_POINTS):
+        chunk = slice(start, start + _CHUNK_POINTS)
+        inside, in_view, keys = _chunk_voxels(points[chunk], lo, voxel_m, shape, view_lo,
+                                              view_hi, wide)
+        occupied[keys[inside]] = True
+        in_view &= not_plane[chunk]
+        chosen_parts.append(np.flatnonzero(in_view) + start)
+        key_parts.append(keys[in_view])
+    chosen = np.concatenate(chosen_parts) if chosen_parts else np.zeros(0, np.int64)
+    keys = np.concatenate(key_parts) if key_parts else np.zeros(0, wide)
     occluder = np.zeros_like(occupied)
     occluder[keys] = True
     order = _voxel_order(keys)
