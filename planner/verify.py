@@ -30,12 +30,18 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from mission.clearance import ClearanceIndex, bounds_m, clearance_index, segment_clearance_m
+from mission.clearance import (
+    ClearanceIndex,
+    bounds_m,
+    clearance_index,
+    in_box,
+    segment_clearance_m,
+)
 from mission.config import MissionConfig
 from planner import constraints as C
 from planner.cells import PlaneSamples, members_of, sample_plane
 from planner.grid import Grid, build_grid, default_flight_volume, rays_blocked
-from planner.plane import Plane, fit_plane
+from planner.plane import Plane, box_bounds_m, fit_plane
 
 NAMES = {**C.NAMES, "P6": "overlap", "P8": "image groups", "coverage": "coverage",
          "volume": "flight volume"}
@@ -77,8 +83,12 @@ class Failure:
 class VerifySettings:
     """How thoroughly coverage is measured."""
 
-    coverage_points: int = 60_000
-    """Plane points (a seeded random subsample of the inliers) coverage is measured on."""
+    coverage_points: int = 30_000
+    """Plane points (a seeded random subsample of the inliers) coverage is measured on;
+    all of them when the plane has fewer, or when the verdict is within the sample's
+    error (about +-0.05 % at 99.9 % confidence for a coverage near 99.95 %)."""
+    confidence_z: float = 3.29
+    """Normal quantile of the stated sampling error (3.29: 99.9 % two-sided)."""
     seed: int = 0
     """Seed of that subsample and of the plane fit."""
     required_coverage: float = 0.995
@@ -101,6 +111,9 @@ class Verification:
     total_points: int
     footprints_uv_m: np.ndarray
     failures: tuple[Failure, ...] = field(default_factory=tuple)
+    coverage_error: float = 0.0
+    """Sampling error of ``coverage``: half-width of its Wilson interval at
+    ``VerifySettings.confidence_z`` (0 when every plane point was tested)."""
 
     @property
     def passed(self) -> bool:
@@ -182,13 +195,24 @@ class _Context:
 
 def _context(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
              capture: np.ndarray, yaw_rad: np.ndarray, settings: VerifySettings) -> _Context:
-    """Rebuild plane, grid and clearance index from the cloud alone (not the planner's)."""
+    """Rebuild plane, grid and clearance index from the cloud alone (not the planner's).
+
+    Only the points near the path and the box can matter (clearance within
+    ``clearance_m + voxel`` of a waypoint, occluders between a camera and the plane, the
+    plane's own points), so the cloud is cropped once to the path's and the box's bounds
+    plus ``clearance_m`` and two voxels; the plane fit sees the same box points in the
+    same order, hence the same plane. The flight volume comes from the whole cloud."""
     p = config.planner
-    plane = fit_plane(points_m, config.box, p, np.random.default_rng(settings.seed))
     if p.flight_volume_min_m is not None:
         fmin, fmax = np.array(p.flight_volume_min_m), np.array(p.flight_volume_max_m)
     else:
         fmin, fmax = default_flight_volume(points_m, p.clearance_m)
+    box_lo, box_hi = box_bounds_m(config.box)
+    margin = p.clearance_m + 2 * p.voxel_size_m
+    crop_lo = np.minimum(waypoints_m.min(axis=0), box_lo) - margin
+    crop_hi = np.maximum(waypoints_m.max(axis=0), box_hi) + margin
+    points_m = points_m[in_box(points_m, crop_lo, crop_hi)]
+    plane = fit_plane(points_m, config.box, p, np.random.default_rng(settings.seed))
     inliers = points_m[plane.inlier_index]
     inlier_lo, inlier_hi = bounds_m(inliers)
     cameras = waypoints_m[capture] if capture.any() else waypoints_m
@@ -196,7 +220,7 @@ def _context(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarra
     surround = C.occlusion_surround(plane, samples, p.voxel_size_m, p.ransac_distance_m)
     grid = build_grid(points_m, plane.inlier_index, p.voxel_size_m, p.clearance_m, fmin, fmax,
                       inlier_lo, inlier_hi, np.minimum(cameras.min(axis=0), inlier_lo),
-                      np.maximum(cameras.max(axis=0), inlier_hi), surround)
+                      np.maximum(cameras.max(axis=0), inlier_hi), surround, free_space=False)
     reach = p.clearance_m + grid.voxel_m
     index = clearance_index(points_m, waypoints_m.min(axis=0), waypoints_m.max(axis=0), reach)
     return _Context(config, plane, samples, grid, index, inliers, waypoints_m[capture],
@@ -305,22 +329,53 @@ def check_overlap(ctx: _Context) -> tuple[np.ndarray, np.ndarray, int, list[Fail
     return foot, overlap_ok, components, failures
 
 
+def sampling_error(covered: int, tested: int, population: int, z: float) -> float:
+    """Half-width of the Wilson score interval of the share ``covered / tested`` of a
+    simple random sample of ``population`` points (finite-population corrected; 0 when
+    the sample is the population). Unlike the normal interval it stays honest near 100 %.
+
+    >>> round(sampling_error(59_970, 60_000, 800_000, 3.29), 5)
+    0.00038
+    >>> sampling_error(10, 10, 10, 3.29)
+    0.0
+    """
+    if tested == 0 or tested >= population:
+        return 0.0
+    p = covered / tested
+    n = tested / ((population - tested) / max(population - 1, 1))  # effective size
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    return float(max(abs(centre + half - p), abs(p - (centre - half))))
+
+
 def check_coverage(ctx: _Context, settings: VerifySettings
                    ) -> tuple[float, int, int, list[Failure]]:
     """P7 as coverage: the share of (a seeded subsample of) the plane's points some image
-    sees; returns (coverage, covered, tested, failures)."""
+    sees; returns (coverage, covered, tested, failures).
+
+    The pass rule is on the sampled share; when ``required_coverage`` lies within the
+    sample's error (``sampling_error`` at ``confidence_z``) the remaining points are
+    tested too, so a borderline verdict is exact and any other is right at that
+    confidence."""
     total = len(ctx.inliers)
     rng = np.random.default_rng(settings.seed)
     pick = rng.choice(total, size=min(total, settings.coverage_points), replace=False)
-    test = ctx.inliers[pick]
-    covered = _covered(test, ctx.plane, ctx.positions_m, ctx.yaw_rad, ctx.grid, ctx.config)
-    coverage = float(covered.mean()) if len(test) else 0.0
+
+    def seen(index: np.ndarray) -> np.ndarray:
+        return _covered(ctx.inliers[index], ctx.plane, ctx.positions_m, ctx.yaw_rad,
+                        ctx.grid, ctx.config)
+
+    covered = seen(pick)
+    error = sampling_error(int(covered.sum()), len(covered), total, settings.confidence_z)
+    if len(pick) < total and abs(covered.mean() - settings.required_coverage) <= error:
+        covered = np.concatenate([covered, seen(np.setdiff1d(np.arange(total), pick))])
+    coverage = float(covered.mean()) if len(covered) else 0.0
     failures = []
     if coverage < settings.required_coverage:
         failures.append(Failure("coverage", "plan", None, None,
                                 coverage - settings.required_coverage, UNITS["coverage"],
                                 f"{coverage:.2%} < {settings.required_coverage:.1%}"))
-    return coverage, int(covered.sum()), len(test), failures
+    return coverage, int(covered.sum()), len(covered), failures
 
 
 def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
@@ -340,8 +395,9 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
     coverage, covered, tested, coverage_failures = check_coverage(ctx, settings)
     failures = (seg_failures + volume_failures + image_failures + overlap_failures
                 + coverage_failures)
+    error = sampling_error(covered, tested, len(ctx.inliers), settings.confidence_z)
     return Verification(margins, seg, overlap_ok, components, coverage, covered, tested, foot,
-                        tuple(failures))
+                        tuple(failures), coverage_error=error)
 
 
 def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
@@ -353,27 +409,31 @@ def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
     if k == 0 or n == 0:
         return covered
     uv = plane.to_plane(points)[:, :2]
-    # candidate pairs: the point near the image's centre on the plane (generous)
+    # candidate pairs: the point near the image's centre on the plane (generous), and
+    # within the range at which the GSD can still be met (gsd >= range * pitch / f, so
+    # no point farther than max_gsd * f / pitch is covered: the window drops none)
     pairs_i, pairs_j = [], []
     order = np.argsort(uv[:, 0])
     su = uv[order, 0]
     th, tv = math.tan(cam.hfov_rad / 2), math.tan(cam.vfov_rad / 2)
     reach = np.linalg.norm(pos - plane.to_world(plane.to_plane(pos)[:, :2]), axis=1)
     centre = plane.to_plane(pos)[:, :2]
+    gsd_range = p.max_gsd_m * cam.focal_length_m / cam.pixel_pitch_m
+    near, far = cam.depth_of_field_m()
     for j in range(k):
-        span = 2 * reach[j] * max(th, tv) + 1.0
+        span = min(2 * reach[j] * max(th, tv) + 1.0, gsd_range)
         a, b = np.searchsorted(su, [centre[j, 0] - span, centre[j, 0] + span])
         cand = order[a:b]
         cand = cand[np.abs(uv[cand, 1] - centre[j, 1]) <= span]
-        pairs_i.append(cand)
-        pairs_j.append(np.full(len(cand), j))
+        # the image's own tests, one camera at a time (no (pairs, 3) temporaries)
+        proj = C.project(np.broadcast_to(pos[j], (len(cand), 3)), np.full(len(cand), yaw[j]),
+                         points[cand], plane.normal)
+        good = (C.in_frame(proj, cam) & (C.gsd_m(proj, cam) <= p.max_gsd_m)
+                & (proj.depth_m >= near) & (proj.depth_m <= far))
+        pairs_i.append(cand[good])
+        pairs_j.append(np.full(int(good.sum()), j))
     pi = np.concatenate(pairs_i)
     pj = np.concatenate(pairs_j)
-    proj = C.project(pos[pj], yaw[pj], points[pi], plane.normal)
-    near, far = cam.depth_of_field_m()
-    good = (C.in_frame(proj, cam) & (C.gsd_m(proj, cam) <= p.max_gsd_m)
-            & (proj.depth_m >= near) & (proj.depth_m <= far))
-    pi, pj = pi[good], pj[good]
     skip = C.occlusion_skip_m(p.ransac_distance_m)
     settings = C.OcclusionSettings()
     # round by round: each point's next candidate image until one sees it
