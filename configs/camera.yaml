@@ -9,3 +9,5 @@ focal_length_m: null
 focus_distance_m: 5.5         # fixed focus at the working distance
 f_number: 8.0
 circle_of_confusion_m: 0.000011   # ~ sensor diagonal / 1500
+gimbal_pitch_min_deg: 0.0     # camera pitch range (positive up); 0 and 0: a fixed, level camera
+gimbal_pitch_max_deg: 0.0

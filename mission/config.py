@@ -85,6 +85,18 @@ class Camera:
     f_number: float = num("f-number (aperture)", lo=0.5, hi=64)
     circle_of_confusion_m: float = num("acceptable circle of confusion", lo=0, lo_open=True,
                                        hi=1e-3)
+    gimbal_pitch_min_rad: float = num("lowest camera pitch the gimbal reaches (positive up, "
+                                      "0 horizontal)", lo=-math.pi / 2, hi=math.pi / 2,
+                                      yaml_key="gimbal_pitch_min_deg", default=0.0)
+    gimbal_pitch_max_rad: float = num("highest camera pitch the gimbal reaches (a fixed "
+                                      "camera: min = max = 0)", lo=-math.pi / 2,
+                                      hi=math.pi / 2, yaml_key="gimbal_pitch_max_deg",
+                                      default=0.0)
+
+    @property
+    def pitches(self) -> bool:
+        """True when the gimbal can pitch the camera at all (min < max or not level)."""
+        return self.gimbal_pitch_min_rad != 0.0 or self.gimbal_pitch_max_rad != 0.0
 
     @property
     def vfov_rad(self) -> float:
@@ -120,6 +132,10 @@ def _finish_camera(cam: Camera, source: str) -> Camera:
     given = (cam.hfov_rad is not None, cam.focal_length_m is not None)
     if given == (True, True) or given == (False, False):
         raise ConfigError(f"{source}: give exactly one of 'hfov_deg' and 'focal_length_m'")
+    if cam.gimbal_pitch_min_rad > cam.gimbal_pitch_max_rad:
+        raise ConfigError(f"{source}: key 'gimbal_pitch_min_deg': "
+                          f"{math.degrees(cam.gimbal_pitch_min_rad):g} is above "
+                          f"'gimbal_pitch_max_deg' {math.degrees(cam.gimbal_pitch_max_rad):g}")
     half_width = cam.sensor_width_m / 2
     if cam.hfov_rad is None:
         hfov = 2 * math.atan(half_width / cam.focal_length_m)

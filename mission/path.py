@@ -3,7 +3,10 @@
 ``path.csv`` (header ``x,y,z,yaw,hold_s,capture``) is what the planner writes and the
 flight client reads. Positions are meters in the cloud's frame (z up); yaw is radians
 counter-clockwise from +x, the direction the camera looks; ``hold_s`` is the hover
-before the capture; ``capture`` is 1 where an image is taken, 0 on via-points.
+before the capture; ``capture`` is 1 where an image is taken, 0 on via-points. An
+optional last column ``pitch`` is the camera's pitch (rad, positive up, 0 horizontal);
+a file without it means 0 everywhere, and it is written only when some pitch is not 0,
+so a level-camera plan's file is unchanged.
 
 The thesis's MRS format is headerless ``x,y,z,yaw`` sampled every ``dt``: a run of
 identical rows is a hover, and a hover of at least ``hold_s`` is a capture point.
@@ -21,6 +24,8 @@ from pathlib import Path
 from mission.errors import InputError, one_line
 
 HEADER = ("x", "y", "z", "yaw", "hold_s", "capture")
+OPTIONAL = ("pitch",)
+"""Columns a file may add after ``HEADER``, each at most once."""
 _MAX_HOLD_S = 3600.0
 
 
@@ -34,6 +39,8 @@ class PathRow:
     yaw_rad: float
     hold_s: float
     capture: bool
+    pitch_rad: float = 0.0
+    """Camera pitch, positive up (0: level)."""
 
     @property
     def position_m(self) -> tuple[float, float, float]:
@@ -52,6 +59,11 @@ class MissionPath:
     def captures(self) -> tuple[int, ...]:
         """Row indices where an image is taken, in tour order."""
         return tuple(i for i, row in enumerate(self.rows) if row.capture)
+
+    @property
+    def pitched(self) -> tuple[int, ...]:
+        """Row indices whose camera pitch is not 0 (a gimbal must point the camera)."""
+        return tuple(i for i, row in enumerate(self.rows) if row.pitch_rad != 0.0)
 
 
 _SHOWN_CHARS = 40  # of a bad field in a message, so a message stays one short line
@@ -107,6 +119,7 @@ def parse_path_csv(text: str, source: str) -> MissionPath:
     """Parse ``path.csv`` text; errors name ``source``, the line and the column."""
     rows: list[PathRow] = []
     header_seen = False
+    columns = HEADER
     try:
         lines = list(_lines(text))
     except InputError as error:
@@ -114,24 +127,37 @@ def parse_path_csv(text: str, source: str) -> MissionPath:
     for number, fields in lines:
         where = f"{source}: line {number}"
         if not header_seen:
-            names = tuple(f.strip() for f in fields)
-            if names != HEADER:
-                raise InputError(f"{where}: expected the header {','.join(HEADER)}, got "
-                                 f"{one_line(','.join(names))[:80]}")
+            columns = _header(tuple(f.strip() for f in fields), where)
             header_seen = True
             continue
-        x, y, z, yaw, hold, capture = _parse_row(fields, where, HEADER)
+        values = dict(zip(columns, _parse_row(fields, where, columns), strict=True))
+        x, y, z, yaw, hold, capture = (values[c] for c in HEADER)
+        pitch = values.get("pitch", 0.0)
+        if abs(pitch) > math.pi / 2:
+            raise InputError(f"{where}, column 'pitch': {pitch:g} rad is outside "
+                             "[-pi/2, pi/2]")
         if hold < 0 or hold > _MAX_HOLD_S:
             raise InputError(f"{where}, column 'hold_s': {hold:g} is outside [0, "
                              f"{_MAX_HOLD_S:g}] s")
         if capture not in (0.0, 1.0):
             raise InputError(f"{where}, column 'capture': must be 0 or 1, got {capture:g}")
-        rows.append(PathRow(x, y, z, yaw, hold, capture == 1.0))
+        rows.append(PathRow(x, y, z, yaw, hold, capture == 1.0, pitch))
     if not header_seen:
         raise InputError(f"{source}: empty file (expected the header {','.join(HEADER)})")
     if not rows:
         raise InputError(f"{source}: no rows after the header")
     return MissionPath(tuple(rows), source)
+
+
+def _header(names: tuple[str, ...], where: str) -> tuple[str, ...]:
+    """The file's columns: ``HEADER``, then optional ones, each known and at most once."""
+    extra = names[len(HEADER):]
+    if (names[:len(HEADER)] != HEADER or len(set(extra)) != len(extra)
+            or not set(extra) <= set(OPTIONAL)):
+        raise InputError(f"{where}: expected the header {','.join(HEADER)} (optionally "
+                         f"followed by {','.join(OPTIONAL)}), got "
+                         f"{one_line(','.join(names))[:80]}")
+    return names
 
 
 def read_path_csv(path: Path) -> MissionPath:
@@ -140,11 +166,13 @@ def read_path_csv(path: Path) -> MissionPath:
 
 
 def format_path_csv(mission: MissionPath) -> str:
-    """The text of ``path.csv`` (millimetre positions, microradian yaw)."""
-    out = [",".join(HEADER)]
+    """The text of ``path.csv`` (millimetre positions, microradian yaw and pitch); the
+    ``pitch`` column only when some row's pitch is not 0."""
+    pitched = bool(mission.pitched)
+    out = [",".join(HEADER + (("pitch",) if pitched else ()))]
     for r in mission.rows:
         out.append(f"{r.x_m:.4f},{r.y_m:.4f},{r.z_m:.4f},{r.yaw_rad:.6f},{r.hold_s:.3f},"
-                   f"{int(r.capture)}")
+                   f"{int(r.capture)}" + (f",{r.pitch_rad:.6f}" if pitched else ""))
     return "\n".join(out) + "\n"
 
 

@@ -158,6 +158,22 @@ def test_camera_needs_exactly_one_of_hfov_and_focal_length(tmp_path: Path, chang
     assert str(path) in str(info.value)
 
 
+def test_gimbal_pitch_range(tmp_path: Path) -> None:
+    assert not load_camera(CONFIGS / "camera.yaml").pitches
+    data = {**_yaml("camera.yaml"), "gimbal_pitch_min_deg": -90, "gimbal_pitch_max_deg": 30}
+    cam = load_camera(_write(tmp_path, "camera.yaml", data))
+    assert cam.pitches and cam.gimbal_pitch_min_rad == pytest.approx(-math.pi / 2)
+    assert cam.gimbal_pitch_max_rad == pytest.approx(math.radians(30))
+    data = {**data, "gimbal_pitch_min_deg": 10, "gimbal_pitch_max_deg": -10}
+    with pytest.raises(ConfigError, match=r"camera.yaml: key 'gimbal_pitch_min_deg': 10 is "
+                                          r"above 'gimbal_pitch_max_deg' -10") as info:
+        load_camera(_write(tmp_path, "camera.yaml", data))
+    assert "\n" not in str(info.value)
+    data = {**data, "gimbal_pitch_min_deg": -100}
+    with pytest.raises(ConfigError, match=r"'gimbal_pitch_min_deg': -100 is out of range"):
+        load_camera(_write(tmp_path, "camera.yaml", data))
+
+
 def test_camera_from_focal_length(tmp_path: Path) -> None:
     data = {**_yaml("camera.yaml"), "hfov_deg": None, "focal_length_m": 0.0066}
     cam = load_camera(_write(tmp_path, "camera.yaml", data))

@@ -22,6 +22,7 @@ from mission.path import (
 
 HEADER = "x,y,z,yaw,hold_s,capture\n"
 GOOD = HEADER + "12.0,9.5,1.5,0.0,0.0,0\n12.0,5.0,4.0,-1.570796,1.0,1\n"
+PITCHED = "x,y,z,yaw,hold_s,capture,pitch\n"
 
 
 def test_parse_good_file() -> None:
@@ -48,6 +49,18 @@ def test_round_trip(tmp_path: Path) -> None:
     assert format_path_csv(back) == target.read_text()  # stable after one trip
 
 
+def test_pitch_column_optional_and_written_only_when_used(tmp_path: Path) -> None:
+    assert all(r.pitch_rad == 0.0 for r in parse_path_csv(GOOD, "p").rows)
+    assert format_path_csv(parse_path_csv(GOOD, "p")).splitlines()[0] == HEADER.strip()
+    text = PITCHED + "1,2,3,0,0,0,0\n4,5,6,0.5,1,1,-0.785398\n"
+    path = parse_path_csv(text, "p")
+    assert path.rows[1].pitch_rad == -0.785398 and path.pitched == (1,)
+    target = tmp_path / "path.csv"
+    write_path_csv(target, path)
+    assert target.read_text().splitlines()[0] == PITCHED.strip()
+    assert read_path_csv(target).rows == path.rows
+
+
 def test_blank_lines_and_spaces_are_allowed() -> None:
     text = "\n x , y , z , yaw , hold_s , capture \n\n1, 2, 3, 0, 0, 0\n\n"
     assert parse_path_csv(text, "p").rows[0].z_m == 3.0
@@ -70,6 +83,15 @@ MALFORMED = {
     "huge field": (HEADER + '1,2,3,0,0,"' + "9" * 200_000 + '"\n',
                    "p.csv: line 2: malformed CSV: field larger than field limit"),
     "nul byte": (HEADER + "1,2,3,0,\x000,0\n", "p.csv: line 2, column 'hold_s': not a number"),
+    "pitch not a number": (PITCHED + "1,2,3,0,0,0,up\n",
+                           "p.csv: line 2, column 'pitch': not a number: 'up'"),
+    "pitch beyond vertical": (PITCHED + "1,2,3,0,0,0,1.6\n",
+                              "p.csv: line 2, column 'pitch': 1.6 rad is outside"),
+    "pitch missing in a row": (PITCHED + "1,2,3,0,0,0\n", "p.csv: line 2: expected 7 columns"),
+    "unknown column": ("x,y,z,yaw,hold_s,capture,roll\n1,2,3,0,0,0,0\n",
+                       "p.csv: line 1: expected the header"),
+    "pitch twice": ("x,y,z,yaw,hold_s,capture,pitch,pitch\n1,2,3,0,0,0,0,0\n",
+                    "p.csv: line 1: expected the header"),
 }
 
 
