@@ -114,8 +114,9 @@ def _coverage_findings(path: MissionPath, mission: MissionConfig, points: Any,
     waypoints = np.array([r.position_m for r in path.rows], dtype=float)
     capture = np.array([r.capture for r in path.rows], dtype=bool)
     yaw = np.array([r.yaw_rad for r in path.rows], dtype=float)
+    pitch = np.array([r.pitch_rad for r in path.rows], dtype=float)
     result = verify_plan(points, dataclasses.replace(mission, box=box), waypoints, capture,
-                         yaw)
+                         yaw, pitch_rad=pitch)
     findings = [Finding("error", "coverage" if f.constraint == "coverage" else "verify", f.row,
                         f"planner verification: {f}") for f in result.failures]
     findings.append(Finding("info", "coverage", None, f"{result.coverage:.2%} of "

@@ -58,7 +58,7 @@ def _main(argv: Sequence[str] | None) -> int:
     if not args.dt > 0:
         raise UserError(f"--dt must be positive, got {args.dt}")
     config = load_mission_config(args.config)
-    from planner.output import plan_document, write_plan
+    from planner.output import path_pitch_rad, plan_document, write_plan
     from planner.pipeline import plan_mission
     from planner.plot import plot_plan
     from planner.report import print_summary
@@ -75,7 +75,8 @@ def _main(argv: Sequence[str] | None) -> int:
     idx = fp.pose[fp.capture]
     verification = verify_plan(points, config, fp.waypoints_m, fp.capture, fp.yaw_rad,
                                (plan.poses.poses.view_centre_uv_m[idx],
-                                plan.poses.poses.view_half_m[idx]))
+                                plan.poses.poses.view_half_m[idx]),
+                               pitch_rad=path_pitch_rad(plan))
     straight = straight_line_path_m(plan)
     document = plan_document(plan, verification, cloud_path, straight)
     plot = None

@@ -1,14 +1,16 @@
 """The pose constraints P1-P5 (and "the cell lies in the image") as vectorised margins.
 
-Every function takes arrays of camera positions (n, 3) and yaws (n,), or (pose, point)
-pairs, and returns a margin per pose in the constraint's own unit: >= 0 means
-satisfied, and the value says by how much. ``poses.py`` uses them to choose, and
+Every function takes arrays of camera positions (n, 3), yaws (n,) and pitches (n,), or
+(pose, point) pairs, and returns a margin per pose in the constraint's own unit: >= 0
+means satisfied, and the value says by how much. ``poses.py`` uses them to choose, and
 ``verify.py`` calls them again on the finished plan; there is no other notion of valid.
 
-The camera looks horizontally along its yaw (a front-facing camera on a multirotor:
-pitch and roll zero), image x to the right, image y up; ``a``, ``b`` are the
-tangent-plane image coordinates (x / depth, y / depth), inside the frame when
-``|a| <= tan(hfov / 2)`` and ``|b| <= tan(vfov / 2)``.
+The camera looks along its yaw, pitched up by its pitch (a gimbal on a multirotor: no
+roll; pitch 0, the default, is the level camera), image x to the right (always
+horizontal), image y up; ``a``, ``b`` are the tangent-plane image coordinates
+(x / depth, y / depth), inside the frame when ``|a| <= tan(hfov / 2)`` and
+``|b| <= tan(vfov / 2)``. A pitched view's footprint on a plane is a trapezoid: every
+constraint below is evaluated on the actual view, not on a square-on footprint.
 """
 
 from __future__ import annotations
@@ -47,20 +49,84 @@ class Projection:
     cos_incidence: np.ndarray
 
 
+STEEP_VIEW = 0.5
+"""A view whose horizontal part is below this share of its length (steeper than 60 deg
+up or down, a ceiling or a floor) keeps the plane's yaw instead of turning toward its
+target: the yaw toward a point almost straight above is ill-defined, and images of one
+plane keep one orientation (their footprints stay aligned with the plane's u, v)."""
+
+
 def yaw_facing(positions_m: np.ndarray, targets_m: np.ndarray) -> np.ndarray:
     """(n,) yaw (rad, CCW from +x) of a horizontal view from each position to its target."""
     d = np.asarray(targets_m) - np.asarray(positions_m)
     return np.arctan2(d[:, 1], d[:, 0])
 
 
+def plane_yaw(plane: Plane) -> float:
+    """The yaw whose image x axis (right) runs along the plane's u (rad)."""
+    return float(math.atan2(plane.u[0], -plane.u[1]))
+
+
+def wanted_pitch(positions_m: np.ndarray, targets_m: np.ndarray,
+                 yaw_rad: np.ndarray) -> np.ndarray:
+    """(n,) pitch (rad, positive up) that points the optical axis, at ``yaw_rad``, at
+    each target (within the vertical plane of the yaw)."""
+    d = np.asarray(targets_m) - np.asarray(positions_m)
+    ahead = np.cos(yaw_rad) * d[:, 0] + np.sin(yaw_rad) * d[:, 1]
+    return np.arctan2(d[:, 2], ahead)
+
+
+def aim(positions_m: np.ndarray, targets_m: np.ndarray, plane: Plane,
+        camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(yaw, pitch, wanted pitch) (n,) each, rad: the camera at each position pointed at
+    its target as far as the gimbal allows.
+
+    A level camera (``camera.pitches`` false) only turns toward the target (the thesis's
+    front-facing camera; pitch 0). With a gimbal the view turns toward the target (or
+    keeps ``plane_yaw`` when steeper than ``STEEP_VIEW``) and pitches at it, clipped to
+    [gimbal_pitch_min, gimbal_pitch_max]; ``wanted`` is the unclipped pitch, so a
+    failure can say which limit stopped it.
+    """
+    pos, tgt = np.asarray(positions_m), np.asarray(targets_m)
+    yaw = yaw_facing(pos, tgt)
+    if not camera.pitches:
+        return yaw, np.zeros(len(pos)), wanted_pitch(pos, tgt, yaw)
+    d = tgt - pos
+    steep = np.hypot(d[:, 0], d[:, 1]) < STEEP_VIEW * np.linalg.norm(d, axis=1)
+    yaw = np.where(steep, plane_yaw(plane), yaw)
+    wanted = wanted_pitch(pos, tgt, yaw)
+    return yaw, np.clip(wanted, camera.gimbal_pitch_min_rad, camera.gimbal_pitch_max_rad), \
+        wanted
+
+
+def camera_axes(yaw_rad: np.ndarray, pitch_rad: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(forward, right, up) (n, 3) each: the optical axis and the image's x and y axes."""
+    yaw = np.asarray(yaw_rad, dtype=float)
+    pitch = np.zeros_like(yaw) if pitch_rad is None else np.asarray(pitch_rad, dtype=float)
+    c, s = np.cos(yaw), np.sin(yaw)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    forward = np.column_stack([c * cp, s * cp, sp])
+    right = np.column_stack([s, -c, np.zeros_like(c)])
+    up = np.column_stack([-c * sp, -s * sp, cp])
+    return forward, right, up
+
+
 def project(positions_m: np.ndarray, yaw_rad: np.ndarray, points_m: np.ndarray,
-            normal: np.ndarray) -> Projection:
-    """Project points (m, 3) into the cameras at positions (m, 3), yaws (m,) (pairwise)."""
+            normal: np.ndarray, pitch_rad: np.ndarray | None = None) -> Projection:
+    """Project points (m, 3) into the cameras at positions (m, 3), yaws (m,) and pitches
+    (m,) (pairwise; no pitch: level cameras)."""
     d = points_m - positions_m
     c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    depth = c * d[:, 0] + s * d[:, 1]
+    if pitch_rad is None:
+        depth = c * d[:, 0] + s * d[:, 1]
+        up = d[:, 2]
+    else:
+        cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
+        ahead = c * d[:, 0] + s * d[:, 1]
+        depth = cp * ahead + sp * d[:, 2]
+        up = cp * d[:, 2] - sp * ahead
     right = s * d[:, 0] - c * d[:, 1]
-    up = d[:, 2]
     safe = np.where(depth > 1e-9, depth, np.nan)
     rng = np.linalg.norm(d, axis=1)
     cos_inc = np.abs(d @ normal) / np.maximum(rng, 1e-12)
@@ -109,12 +175,20 @@ def p1_clearance_margin(index: ClearanceIndex, grid: Grid, positions_m: np.ndarr
 
 
 def p2_view_angle_margin(positions_m: np.ndarray, centres_m: np.ndarray, normal: np.ndarray,
-                         max_angle_rad: float) -> np.ndarray:
-    """(n,) rad: the allowed angle less the angle between (position - cell centre) and
-    the plane normal (the thesis's view angle)."""
+                         max_angle_rad: float, yaw_rad: np.ndarray | None = None,
+                         pitch_rad: np.ndarray | None = None) -> np.ndarray:
+    """(n,) rad: the allowed angle less the larger of two angles to the plane normal:
+    the ray from the cell centre to the camera (the thesis's view angle) and, when the
+    pitch is given, the optical axis (reversed). A camera aimed at the centre has both
+    equal; a gimbal stopped at its limit, or a level camera, looks past the centre."""
     d = np.asarray(positions_m) - np.asarray(centres_m)
     cos = (d @ normal) / np.maximum(np.linalg.norm(d, axis=1), 1e-12)
-    return max_angle_rad - np.arccos(np.clip(cos, -1.0, 1.0))
+    angle = np.arccos(np.clip(cos, -1.0, 1.0))
+    if pitch_rad is not None:
+        forward = camera_axes(yaw_rad, pitch_rad)[0]
+        axis = np.arccos(np.clip(-(forward @ normal), -1.0, 1.0))
+        angle = np.maximum(angle, axis)
+    return max_angle_rad - angle
 
 
 def p3_resolution_margin(proj: Projection, owner: np.ndarray, n: int, camera: Camera,
@@ -180,16 +254,19 @@ def p5_occlusion_margin(grid: Grid, positions_m: np.ndarray, points_m: np.ndarra
 
 
 def p7_cell_margin(positions_m: np.ndarray, yaw_rad: np.ndarray, corners_m: np.ndarray,
-                   normal: np.ndarray, camera: Camera) -> np.ndarray:
+                   normal: np.ndarray, camera: Camera,
+                   pitch_rad: np.ndarray | None = None) -> np.ndarray:
     """(n,) m: how far (on the plane, roughly) the cell's rectangle stays inside the image.
 
-    corners_m (n, 4, 3): each pose's cell corners. Negative when a corner falls outside
-    the frame or behind the camera.
+    corners_m (n, 4, 3): each pose's cell corners; the image's footprint is the trapezoid
+    a pitched view cuts, so the test is on the corners' image coordinates. Negative when
+    a corner falls outside the frame or behind the camera.
     """
     n = len(positions_m)
     pos = np.repeat(np.asarray(positions_m), 4, axis=0)
     yaw = np.repeat(np.asarray(yaw_rad), 4)
-    proj = project(pos, yaw, corners_m.reshape(-1, 3), normal)
+    pitch = None if pitch_rad is None else np.repeat(np.asarray(pitch_rad), 4)
+    proj = project(pos, yaw, corners_m.reshape(-1, 3), normal, pitch)
     th, tv = math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)
     depth = proj.depth_m
     slack = np.minimum((th - np.abs(proj.a)) * depth, (tv - np.abs(proj.b)) * depth)

@@ -22,6 +22,7 @@ from mission.path import MissionPath, PathRow, write_path_csv
 from mission.trajectory import format_padded, plan_timing, sample
 from planner.constraints import NAMES, UNITS
 from planner.pipeline import Plan
+from planner.poses import RUNGS
 from planner.verify import Verification
 
 PATH_CSV = "path.csv"
@@ -30,14 +31,23 @@ PLAN_PNG = "plan.png"
 PADDED_TXT = "path_padded.txt"
 
 
+def path_pitch_rad(plan: Plan) -> np.ndarray:
+    """(w,) camera pitch per path row: each capture row its pose's, every other row 0."""
+    fp = plan.path
+    pitch = np.zeros(len(fp.waypoints_m))
+    pitch[fp.capture] = plan.poses.poses.pitch_rad[fp.pose[fp.capture]]
+    return pitch
+
+
 def mission_path(plan: Plan) -> MissionPath:
-    """The flight path as path.csv rows: start, via-points, captures (with the hold),
-    back at the start."""
+    """The flight path as path.csv rows: start, via-points, captures (with the hold and
+    the pose's pitch), back at the start."""
     fp = plan.path
     hold = plan.config.vehicle.hold_s
     rows = tuple(PathRow(float(p[0]), float(p[1]), float(p[2]), float(y),
-                         hold if c else 0.0, bool(c))
-                 for p, y, c in zip(fp.waypoints_m, fp.yaw_rad, fp.capture, strict=True))
+                         hold if c else 0.0, bool(c), float(t))
+                 for p, y, c, t in zip(fp.waypoints_m, fp.yaw_rad, fp.capture,
+                                       path_pitch_rad(plan), strict=True))
     return MissionPath(rows)
 
 
@@ -70,7 +80,8 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
             "start_m": list(cfg.planner.start_m),
             "flight_volume_m": {"min": _list(plan.flight_min_m), "max": _list(plan.flight_max_m)},
         },
-        "frame": "cloud frame, meters, z up; yaw rad CCW from +x (camera view direction)",
+        "frame": "cloud frame, meters, z up; yaw rad CCW from +x (camera view direction); "
+                 "pitch rad, positive up",
         "plane": {
             "origin_m": _list(plane.origin_m), "normal": _list(plane.normal),
             "u": _list(plane.u), "v": _list(plane.v), "rms_m": plane.rms_m,
@@ -86,7 +97,9 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
         "footprint_m": list(cells.footprint_m), "step_m": list(cells.step_m),
         "poses": [
             {"index": i, "cell": int(poses.cell[i]), "position_m": _list(poses.position_m[i]),
-             "yaw_rad": float(poses.yaw_rad[i]), "distance_m": float(poses.distance_m[i]),
+             "yaw_rad": float(poses.yaw_rad[i]), "pitch_rad": float(poses.pitch_rad[i]),
+             "distance_m": float(poses.distance_m[i]),
+             "ladder": RUNGS[int(plan.poses.rung[i])],
              "view_centre_uv_m": _list(poses.view_centre_uv_m[i]),
              "view_half_m": _list(poses.view_half_m[i]), "cost": float(poses.cost[i]),
              "margins": {k: _num(v[i]) for k, v in poses.margins.items()}}

@@ -35,6 +35,15 @@ from planner.cells import Cells, PlaneSamples, split_cell
 from planner.grid import Grid
 from planner.plane import Plane
 
+GIMBAL_SLACK_RAD = math.radians(1.0)
+"""A view needing a pitch beyond the gimbal's range by more than this names the limit."""
+SQUARE, TILT, SPLIT = 0, 1, 2
+RUNGS = ("square-on (moved within the slack, distance within [min, max])",
+         "tilt and move (gimbal)", "split 2x2")
+"""The repair ladder, in the order it is tried: a cell's candidates square-on to it
+first (shifted along the plane within the slack a larger image leaves, at distances from
+the needed one to max_distance_m), then the gimbal's tilted ones, then the cell split.
+Shifting the cell's view rectangle and re-cutting its neighbours is not implemented."""
 CHEAP = ("P1", "P2", "P3", "P4", "P7")
 ALL = ("P1", "P2", "P3", "P4", "P5", "P7")
 
@@ -51,6 +60,13 @@ class CandidateLattice:
     """P5 is tested on at most this many best candidates per cell."""
     split_depth: int = 1
     """How many times a failing cell is split 2 x 2."""
+    tilts: int = 3
+    """With a gimbal: view angles per direction, evenly up to max_view_angle (the camera
+    moved off the cell's normal and pitched/turned back at its centre)."""
+    tilt_directions: int = 8
+    """With a gimbal: directions in the plane the camera is moved toward (from +u, CCW)."""
+    tilt_share: float = 0.97
+    """The largest tilt is this share of max_view_angle (a margin left for P2)."""
     feasible_tolerance: float = 1e-9
     """Margins above minus this count as met (rounding at the boundary)."""
 
@@ -61,7 +77,8 @@ class Poses:
 
     view_centre_uv_m (k, 2), view_half_m (k, 2): the rectangle each image must hold;
     cell (k,) the decomposition cell it belongs to; position_m (k, 3); yaw_rad (k,);
-    distance_m (k,) to the plane; cost (k,); margins: constraint -> (k,).
+    distance_m (k,) to the plane; cost (k,); margins: constraint -> (k,); pitch_rad
+    (k,) the camera's pitch (0 for a level camera).
     """
 
     view_centre_uv_m: np.ndarray
@@ -72,6 +89,7 @@ class Poses:
     distance_m: np.ndarray
     cost: np.ndarray
     margins: dict[str, np.ndarray]
+    pitch_rad: np.ndarray
 
     def __len__(self) -> int:
         return len(self.position_m)
@@ -105,6 +123,8 @@ class PoseResult:
     rejected: tuple[Rejected, ...]
     fixes: tuple[Fix, ...]
     candidates: int
+    rung: np.ndarray
+    """(k,) per pose, the rung of the repair ladder that placed it (``RUNGS``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,8 +160,10 @@ def sample_bounds(samples: PlaneSamples, ptr: np.ndarray, members: np.ndarray,
 
 
 def _candidates(plane: Plane, targets: _Targets, camera: Camera, params: PlannerParams,
-                lattice: CandidateLattice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions (m, 3), owning target (m,) and distance (m,) of all candidates."""
+                lattice: CandidateLattice
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Positions (m, 3), owning target (m,), distance (m,) and "tilted" (m,) bool (a
+    gimbal's candidate off the cell's normal) of all candidates."""
     th, tv = math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)
     need = np.maximum(targets.half[:, 0] / th, targets.half[:, 1] / tv)
     lo = np.maximum(params.min_distance_m, need * (1 + 1e-6))
@@ -159,8 +181,39 @@ def _candidates(plane: Plane, targets: _Targets, camera: Camera, params: Planner
     owner = np.broadcast_to(np.arange(len(d))[:, None, None, None], shape).ravel()
     uv = targets.centre_uv[owner] + np.column_stack([du.ravel(), dv.ravel()])
     position = plane.to_world(uv, dd.ravel())
+    dist = dd.ravel()
+    square = len(position)
+    if camera.pitches and lattice.tilts > 0:
+        position, owner, dist = _tilted(plane, targets, d, params, lattice, position, owner,
+                                        dist)
+    tilted = np.arange(len(position)) >= square
     valid = lo[owner] <= params.max_distance_m
-    return position[valid], owner[valid], dd.ravel()[valid]
+    return position[valid], owner[valid], dist[valid], tilted[valid]
+
+
+def _tilted(plane: Plane, targets: _Targets, d: np.ndarray, params: PlannerParams,
+            lattice: CandidateLattice, position: np.ndarray, owner: np.ndarray,
+            dist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Add the gimbal's candidates: at each range ``d`` (t, nd) from the cell's centre,
+    moved off its normal by a view angle toward each in-plane direction (from above a
+    low cell looking down, from beside a canopy looking past it), appended after the
+    square-on ones."""
+    theta = (params.max_view_angle_rad * lattice.tilt_share
+             * np.arange(1, lattice.tilts + 1) / lattice.tilts)
+    phi = 2 * math.pi * np.arange(lattice.tilt_directions) / lattice.tilt_directions
+    t, nd = d.shape
+    shape = (t, nd, len(theta), len(phi))
+    rng = np.broadcast_to(d[:, :, None, None], shape)
+    th = np.broadcast_to(theta[None, None, :, None], shape)
+    ph = np.broadcast_to(phi[None, None, None, :], shape)
+    tilt_owner = np.broadcast_to(np.arange(t)[:, None, None, None], shape).ravel()
+    along = (rng * np.sin(th)).ravel()
+    uv = targets.centre_uv[tilt_owner] + np.column_stack([along * np.cos(ph.ravel()),
+                                                          along * np.sin(ph.ravel())])
+    normal_m = (rng * np.cos(th)).ravel()
+    tilted = plane.to_world(uv, normal_m)
+    return (np.vstack([position, tilted]), np.concatenate([owner, tilt_owner]),
+            np.concatenate([dist, normal_m]))
 
 
 def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
@@ -168,24 +221,27 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
            tolerance_m: float, lattice: CandidateLattice):
     """Choose per target; returns (chosen (t,) int or -1, cand data, margins, failures)."""
     n_t = len(targets.centre_uv)
-    pos, owner, dist = _candidates(plane, targets, camera, params, lattice)
+    pos, owner, dist, tilted = _candidates(plane, targets, camera, params, lattice)
     g = plane.to_world(targets.centre_uv)
-    yaw = C.yaw_facing(pos, g[owner])
+    yaw, pitch, wanted = C.aim(pos, g[owner], plane, camera)
+    # a level camera's P2 is the thesis's view angle alone (the plan stays today's)
+    given = pitch if camera.pitches else None
     m = len(pos)
     margins = {k: np.full(m, np.nan) for k in ALL}
     # one path sampling step more than epsilon: the paths leaving the pose must keep it
     # at every sample (see ``grid.segments_clear``)
     margins["P1"] = C.p1_clearance_margin(index, grid, pos, params.clearance_m + grid.step_m)
     margins["P2"] = C.p2_view_angle_margin(pos, g[owner], plane.normal,
-                                           params.max_view_angle_rad)
+                                           params.max_view_angle_rad, yaw, given)
     margins["P7"] = C.p7_cell_margin(pos, yaw, cell_corners(plane, targets.centre_uv,
                                                             targets.half)[owner],
-                                     plane.normal, camera)
+                                     plane.normal, camera, given)
     bc, bh = sample_bounds(samples, targets.ptr, targets.members, targets.centre_uv,
                            targets.half)
     corners = cell_corners(plane, bc, bh)[owner].reshape(-1, 3)
     pair = np.repeat(np.arange(m), 4)
-    proj = C.project(pos[pair], yaw[pair], corners, plane.normal)
+    proj = C.project(pos[pair], yaw[pair], corners, plane.normal,
+                     None if given is None else given[pair])
     margins["P3"] = C.p3_resolution_margin(proj, pair, m, camera, params.max_gsd_m)
     margins["P4"] = C.p4_focus_margin(proj, pair, m, camera)
     tol = -lattice.feasible_tolerance
@@ -195,8 +251,9 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
     metric = np.minimum(margins["P1"], margins["P7"])
     cost = (gsd_worst / params.max_gsd_m + angle / params.max_view_angle_rad
             + 1.0 - np.clip(metric / tolerance_m, 0.0, 1.0))
-    # candidates of each target, cheapest first (infeasible ones last and never tried)
-    order = np.lexsort((cost, ~cheap_ok, owner))
+    # candidates of each target, the repair ladder's rungs in order (square-on, then
+    # tilted), cheapest first within a rung (infeasible ones last and never tried)
+    order = np.lexsort((cost, tilted, ~cheap_ok, owner))
     start = np.searchsorted(owner[order], np.arange(n_t + 1))
     feasible_count = np.bincount(owner[cheap_ok], minlength=n_t)
     tries = np.minimum(feasible_count, lattice.occlusion_tries)
@@ -223,13 +280,29 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
         chosen[first_target] = cand[ok[first]]
         rank += width
         width *= 2
-    return chosen, pos, owner, dist, yaw, cost, margins
+    return chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins
 
 
 def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
     """The concatenated index ranges first[i] .. first[i] + count[i] - 1."""
     start = np.repeat(first - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
     return start + np.arange(int(count.sum()))
+
+
+def _gimbal_note(mine: np.ndarray, wanted: np.ndarray, camera: Camera) -> str:
+    """Which gimbal limit stopped most of a cell's candidates from facing it (or "")."""
+    if not mine.any():
+        return ""
+    above = float(np.mean(wanted[mine] > camera.gimbal_pitch_max_rad + GIMBAL_SLACK_RAD))
+    below = float(np.mean(wanted[mine] < camera.gimbal_pitch_min_rad - GIMBAL_SLACK_RAD))
+    if max(above, below) < 0.5:
+        return ""
+    key, limit, need = (("gimbal_pitch_max_deg", camera.gimbal_pitch_max_rad,
+                         np.median(wanted[mine])) if above >= below else
+                        ("gimbal_pitch_min_deg", camera.gimbal_pitch_min_rad,
+                         np.median(wanted[mine])))
+    return (f"; the view needs pitch {math.degrees(need):.0f} deg, beyond {key} = "
+            f"{math.degrees(limit):g}")
 
 
 def _failure(t: int, owner: np.ndarray, margins: dict[str, np.ndarray],
@@ -266,7 +339,7 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
     targets = _Targets(cells.centre_uv_m, cells.half_m, cells.ptr, cells.members,
                        np.arange(len(cells)))
     views_c, views_h, views_cell = [], [], []
-    out_pos, out_yaw, out_dist, out_cost = [], [], [], []
+    out_pos, out_yaw, out_dist, out_cost, out_pitch, out_rung = [], [], [], [], [], []
     out_margins: dict[str, list] = {k: [] for k in ALL}
     rejected: list[Rejected] = []
     fixes: list[Fix] = []
@@ -274,7 +347,7 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
     for depth in range(lattice.split_depth + 1):
         if len(targets.centre_uv) == 0:
             break
-        chosen, pos, owner, dist, yaw, cost, margins = _place(
+        chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins = _place(
             plane, targets, samples, grid, index, camera, params, position_tolerance_m,
             lattice)
         total += len(pos)
@@ -287,6 +360,9 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
         out_yaw.append(yaw[c])
         out_dist.append(dist[c])
         out_cost.append(cost[c])
+        out_pitch.append(pitch[c])
+        out_rung.append(np.where(tilted[c], TILT, SQUARE) if depth == 0
+                        else np.full(len(c), SPLIT))
         for k in ALL:
             out_margins[k].append(margins[k][c])
         failed = np.flatnonzero(~ok)
@@ -294,6 +370,8 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
         for t in failed:
             cell = int(targets.cell[t])
             constraint, margin, detail = _failure(t, owner, margins, lattice)
+            if constraint in ("P2", "P7"):  # geometry: say if a gimbal limit is why
+                detail += _gimbal_note(owner == t, wanted, camera)
             if depth < lattice.split_depth:
                 sub_c, sub_h, sub_ptr, sub_mem = split_cell(
                     _as_cells(targets, t), 0, params.overlap_x, params.overlap_y, samples)
@@ -318,11 +396,13 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
                   np.concatenate(views_cell).astype(int), np.concatenate(out_pos),
                   np.concatenate(out_yaw), np.concatenate(out_dist),
                   np.concatenate(out_cost), {k: np.concatenate(v) for k, v in
-                                             out_margins.items()})
+                                             out_margins.items()},
+                  np.concatenate(out_pitch))
     for fix_index, fix in enumerate(fixes):
         placed = int((poses.cell == fix.cell).sum())
         fixes[fix_index] = Fix(fix.cell, fix.action, f"{fix.outcome}; {placed} placed")
-    return PoseResult(poses, tuple(rejected), tuple(fixes), total)
+    return PoseResult(poses, tuple(rejected), tuple(fixes), total,
+                      np.concatenate(out_rung).astype(int))
 
 
 def _as_cells(targets: _Targets, t: int) -> Cells:

@@ -108,39 +108,43 @@ class Verification:
         return not self.failures
 
 
-def image_footprints(plane: Plane, positions_m: np.ndarray, yaw_rad: np.ndarray,
-                     hfov_rad: float, vfov_rad: float) -> np.ndarray:
-    """(k, 4) the rectangle (u_lo, v_lo, u_hi, v_hi) inside each image's footprint on the
-    plane (inf-free only when every corner ray meets the plane in front of the camera)."""
+def footprint_corners(plane: Plane, positions_m: np.ndarray, yaw_rad: np.ndarray,
+                      hfov_rad: float, vfov_rad: float,
+                      pitch_rad: np.ndarray | None = None) -> np.ndarray:
+    """(k, 4, 2) where each image's corner rays (bottom left, bottom right, top right, top
+    left) meet the plane, in plane coordinates (NaN for a ray missing it): the actual,
+    for a pitched view trapezoidal, footprint."""
     th, tv = math.tan(hfov_rad / 2), math.tan(vfov_rad / 2)
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    forward = np.column_stack([c, s, np.zeros_like(c)])
-    right = np.column_stack([s, -c, np.zeros_like(c)])
-    up = np.array([0.0, 0.0, 1.0])
-    out = np.full((len(positions_m), 4), np.nan)
-    corners = {}
-    for name, (a, b) in {"bl": (-th, -tv), "br": (th, -tv), "tr": (th, tv),
-                         "tl": (-th, tv)}.items():
+    forward, right, up = C.camera_axes(yaw_rad, pitch_rad)
+    out = np.full((len(positions_m), 4, 2), np.nan)
+    for i, (a, b) in enumerate(((-th, -tv), (th, -tv), (th, tv), (-th, tv))):
         ray = forward + a * right + b * up
         denom = ray @ plane.normal
         t = ((plane.origin_m - positions_m) @ plane.normal) / np.where(
             np.abs(denom) > 1e-12, denom, np.nan)
         t = np.where(t > 0, t, np.nan)
-        hit = positions_m + t[:, None] * ray
-        corners[name] = plane.to_plane(hit)[:, :2]
-    # image right is -u when the camera faces the plane (u points to a viewer's right
-    # when facing the wall from its free side, the camera looks the other way round)
-    left_u = np.stack([corners["bl"][:, 0], corners["tl"][:, 0]], axis=1)
-    right_u = np.stack([corners["br"][:, 0], corners["tr"][:, 0]], axis=1)
-    lo_v = np.stack([corners["bl"][:, 1], corners["br"][:, 1]], axis=1)
-    hi_v = np.stack([corners["tl"][:, 1], corners["tr"][:, 1]], axis=1)
-    u_edges = np.stack([left_u, right_u], axis=1)  # (k, side, corner)
-    inner_lo_u = np.min(np.max(u_edges, axis=2), axis=1)
-    inner_hi_u = np.max(np.min(u_edges, axis=2), axis=1)
-    out[:, 0] = inner_lo_u
-    out[:, 2] = inner_hi_u
-    out[:, 1] = lo_v.max(axis=1)
-    out[:, 3] = hi_v.min(axis=1)
+        out[:, i] = plane.to_plane(positions_m + t[:, None] * ray)[:, :2]
+    return out
+
+
+def image_footprints(plane: Plane, positions_m: np.ndarray, yaw_rad: np.ndarray,
+                     hfov_rad: float, vfov_rad: float,
+                     pitch_rad: np.ndarray | None = None) -> np.ndarray:
+    """(k, 4) the rectangle (u_lo, v_lo, u_hi, v_hi) inside each image's footprint on the
+    plane (inf-free only when every corner ray meets the plane in front of the camera).
+
+    The image's x axis runs along +-u and its y axis along +-v (a wall seen from its free
+    side, or a ceiling/floor at the plane's yaw); a pitched view's trapezoid gives the
+    rectangle between its narrower sides.
+    """
+    corners = footprint_corners(plane, positions_m, yaw_rad, hfov_rad, vfov_rad, pitch_rad)
+    bl, br, tr, tl = (corners[:, i] for i in range(4))
+    out = np.full((len(positions_m), 4), np.nan)
+    for axis, sides in ((0, ((bl, tl), (br, tr))), (1, ((bl, br), (tl, tr)))):
+        edges = np.stack([np.stack([p[:, axis], q[:, axis]], axis=1) for p, q in sides],
+                         axis=1)  # (k, side, corner): the two sides across this axis
+        out[:, axis] = np.min(np.max(edges, axis=2), axis=1)
+        out[:, axis + 2] = np.max(np.min(edges, axis=2), axis=1)
     return out
 
 
@@ -178,10 +182,13 @@ class _Context:
     capture_rows: np.ndarray
     """(k,) the path row of each image."""
     tolerance: float
+    pitch_rad: np.ndarray
+    """(k,) camera pitch of each image."""
 
 
 def _context(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
-             capture: np.ndarray, yaw_rad: np.ndarray, settings: VerifySettings) -> _Context:
+             capture: np.ndarray, yaw_rad: np.ndarray, settings: VerifySettings,
+             pitch_rad: np.ndarray | None = None) -> _Context:
     """Rebuild plane, grid and clearance index from the cloud alone (not the planner's)."""
     p = config.planner
     plane = fit_plane(points_m, config.box, p, np.random.default_rng(settings.seed))
@@ -200,7 +207,9 @@ def _context(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarra
     reach = p.clearance_m + grid.voxel_m
     index = clearance_index(points_m, waypoints_m.min(axis=0), waypoints_m.max(axis=0), reach)
     return _Context(config, plane, samples, grid, index, inliers, waypoints_m[capture],
-                    yaw_rad[capture], np.flatnonzero(capture), settings.tolerance)
+                    yaw_rad[capture], np.flatnonzero(capture), settings.tolerance,
+                    (np.zeros(len(waypoints_m)) if pitch_rad is None
+                     else np.asarray(pitch_rad, dtype=float))[capture])
 
 
 def check_segments(ctx: _Context, waypoints_m: np.ndarray) -> tuple[np.ndarray, list[Failure]]:
@@ -231,8 +240,10 @@ def _central_views(ctx: _Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     (ptr, members) of samples per image and where each optical axis meets the plane."""
     cam, plane, samples = ctx.config.camera, ctx.plane, ctx.samples
     pos, yaw, k = ctx.positions_m, ctx.yaw_rad, len(ctx.positions_m)
-    pair = C.project(np.repeat(pos, len(samples.uv_m), 0), np.repeat(yaw, len(samples.uv_m)),
-                     np.tile(plane.to_world(samples.uv_m), (k, 1)), plane.normal)
+    n = len(samples.uv_m)
+    pair = C.project(np.repeat(pos, n, 0), np.repeat(yaw, n),
+                     np.tile(plane.to_world(samples.uv_m), (k, 1)), plane.normal,
+                     np.repeat(ctx.pitch_rad, n))
     th, tv = math.tan(cam.hfov_rad / 2), math.tan(cam.vfov_rad / 2)
     with np.errstate(invalid="ignore"):
         radius = np.maximum(np.abs(pair.a) / th, np.abs(pair.b) / tv)
@@ -243,7 +254,7 @@ def _central_views(ctx: _Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ptr = np.concatenate([[0], np.cumsum([len(m) for m in lists])]).astype(np.int64)
     members = np.concatenate(lists) if lists else np.zeros(0, np.int64)
     # P2 about where the optical axis meets the plane (the image's own centre)
-    forward = np.column_stack([np.cos(yaw), np.sin(yaw), np.zeros(k)])
+    forward = C.camera_axes(yaw, ctx.pitch_rad)[0]
     along = ((plane.origin_m - pos) @ plane.normal) / np.where(
         np.abs(forward @ plane.normal) > 1e-12, forward @ plane.normal, np.nan)
     along = np.where(along > 0, along, np.nan)  # looking away: no centre, P2 fails
@@ -256,6 +267,7 @@ def check_images(ctx: _Context, views: tuple[np.ndarray, np.ndarray] | None
     the margins (k,) per constraint and a failure per unmet one."""
     p, cam, plane = ctx.config.planner, ctx.config.camera, ctx.plane
     pos, yaw, k = ctx.positions_m, ctx.yaw_rad, len(ctx.positions_m)
+    pitch = ctx.pitch_rad
     margins: dict[str, np.ndarray] = {}
     margins["P1"] = C.p1_clearance_margin(ctx.index, ctx.grid, pos, p.clearance_m)
     if views is not None:
@@ -267,8 +279,8 @@ def check_images(ctx: _Context, views: tuple[np.ndarray, np.ndarray] | None
     owner = np.repeat(np.arange(k), np.diff(ptr))
     world = plane.to_world(ctx.samples.uv_m)
     margins["P2"] = C.p2_view_angle_margin(pos, plane.to_world(centre_uv), plane.normal,
-                                           p.max_view_angle_rad)
-    proj = C.project(pos[owner], yaw[owner], world[members], plane.normal)
+                                           p.max_view_angle_rad, yaw, pitch)
+    proj = C.project(pos[owner], yaw[owner], world[members], plane.normal, pitch[owner])
     margins["P3"] = C.p3_resolution_margin(proj, owner, k, cam, p.max_gsd_m)
     margins["P4"] = C.p4_focus_margin(proj, owner, k, cam)
     margins["P5"] = C.p5_occlusion_margin(ctx.grid, pos, world[members], owner, k,
@@ -276,7 +288,7 @@ def check_images(ctx: _Context, views: tuple[np.ndarray, np.ndarray] | None
     if half is not None:
         from planner.poses import cell_corners  # the same rectangle corners as the planner
         margins["P7"] = C.p7_cell_margin(pos, yaw, cell_corners(plane, centre_uv, half),
-                                         plane.normal, cam)
+                                         plane.normal, cam, pitch)
     failures = [Failure(name, "image", int(i), int(ctx.capture_rows[i]), float(values[i]),
                         UNITS[name])
                 for name, values in margins.items()
@@ -289,7 +301,8 @@ def check_overlap(ctx: _Context) -> tuple[np.ndarray, np.ndarray, int, list[Fail
     overlaps it by the required ratios", the number of connected image groups, failures."""
     p, cam = ctx.config.planner, ctx.config.camera
     k = len(ctx.positions_m)
-    foot = image_footprints(ctx.plane, ctx.positions_m, ctx.yaw_rad, cam.hfov_rad, cam.vfov_rad)
+    foot = image_footprints(ctx.plane, ctx.positions_m, ctx.yaw_rad, cam.hfov_rad, cam.vfov_rad,
+                            ctx.pitch_rad)
     link, pair_margin = overlap_graph(foot, p.overlap_x, p.overlap_y)
     overlap_ok = link.any(axis=1) if k > 1 else np.ones(k, dtype=bool)
     np.fill_diagonal(pair_margin, -np.inf)
@@ -313,7 +326,8 @@ def check_coverage(ctx: _Context, settings: VerifySettings
     rng = np.random.default_rng(settings.seed)
     pick = rng.choice(total, size=min(total, settings.coverage_points), replace=False)
     test = ctx.inliers[pick]
-    covered = _covered(test, ctx.plane, ctx.positions_m, ctx.yaw_rad, ctx.grid, ctx.config)
+    covered = _covered(test, ctx.plane, ctx.positions_m, ctx.yaw_rad, ctx.grid, ctx.config,
+                       ctx.pitch_rad)
     coverage = float(covered.mean()) if len(test) else 0.0
     failures = []
     if coverage < settings.required_coverage:
@@ -326,13 +340,15 @@ def check_coverage(ctx: _Context, settings: VerifySettings
 def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.ndarray,
                 capture: np.ndarray, yaw_rad: np.ndarray,
                 views: tuple[np.ndarray, np.ndarray] | None = None,
-                settings: VerifySettings = VerifySettings()) -> Verification:
-    """Check the path (waypoints (w, 3), capture (w,) bool, yaw (w,)) against the cloud.
+                settings: VerifySettings = VerifySettings(),
+                pitch_rad: np.ndarray | None = None) -> Verification:
+    """Check the path (waypoints (w, 3), capture (w,) bool, yaw (w,), pitch (w,), none
+    meaning level) against the cloud.
 
     ``views`` = (centre_uv (k, 2), half (k, 2)) per capture, in capture order, if known;
     without them each image's view is the set of plane samples it sees most centrally.
     """
-    ctx = _context(points_m, config, waypoints_m, capture, yaw_rad, settings)
+    ctx = _context(points_m, config, waypoints_m, capture, yaw_rad, settings, pitch_rad)
     seg, seg_failures = check_segments(ctx, waypoints_m)
     volume_failures = check_flight_volume(ctx, waypoints_m)
     margins, image_failures = check_images(ctx, views)
@@ -345,7 +361,7 @@ def verify_plan(points_m: np.ndarray, config: MissionConfig, waypoints_m: np.nda
 
 
 def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
-             grid: Grid, config: MissionConfig) -> np.ndarray:
+             grid: Grid, config: MissionConfig, pitch: np.ndarray) -> np.ndarray:
     """(n,) bool: some image sees the point in frame, sharp, fine enough and unoccluded."""
     p, cam = config.planner, config.camera
     n, k = len(points), len(pos)
@@ -360,16 +376,26 @@ def _covered(points: np.ndarray, plane: Plane, pos: np.ndarray, yaw: np.ndarray,
     th, tv = math.tan(cam.hfov_rad / 2), math.tan(cam.vfov_rad / 2)
     reach = np.linalg.norm(pos - plane.to_world(plane.to_plane(pos)[:, :2]), axis=1)
     centre = plane.to_plane(pos)[:, :2]
+    lo = centre - (2 * reach * max(th, tv) + 1.0)[:, None]
+    hi = centre + (2 * reach * max(th, tv) + 1.0)[:, None]
+    # a pitched image's footprint lies off its camera: the corners' box (1 m generous);
+    # a corner ray missing the plane (the horizon in view) keeps the whole plane
+    quad = footprint_corners(plane, pos, yaw, cam.hfov_rad, cam.vfov_rad, pitch)
+    whole = ~np.isfinite(quad).all(axis=(1, 2))
+    known = np.isfinite(quad)
+    lo = np.where(whole[:, None], -np.inf,
+                  np.minimum(lo, np.where(known, quad, np.inf).min(axis=1) - 1.0))
+    hi = np.where(whole[:, None], np.inf,
+                  np.maximum(hi, np.where(known, quad, -np.inf).max(axis=1) + 1.0))
     for j in range(k):
-        span = 2 * reach[j] * max(th, tv) + 1.0
-        a, b = np.searchsorted(su, [centre[j, 0] - span, centre[j, 0] + span])
+        a, b = np.searchsorted(su, [lo[j, 0], hi[j, 0]])
         cand = order[a:b]
-        cand = cand[np.abs(uv[cand, 1] - centre[j, 1]) <= span]
+        cand = cand[(uv[cand, 1] >= lo[j, 1]) & (uv[cand, 1] <= hi[j, 1])]
         pairs_i.append(cand)
         pairs_j.append(np.full(len(cand), j))
     pi = np.concatenate(pairs_i)
     pj = np.concatenate(pairs_j)
-    proj = C.project(pos[pj], yaw[pj], points[pi], plane.normal)
+    proj = C.project(pos[pj], yaw[pj], points[pi], plane.normal, pitch[pj])
     near, far = cam.depth_of_field_m()
     good = (C.in_frame(proj, cam) & (C.gsd_m(proj, cam) <= p.max_gsd_m)
             & (proj.depth_m >= near) & (proj.depth_m <= far))
