@@ -270,6 +270,8 @@ class CloudSource:
                                       "else (overrides up_axis)")
     demo_scene_seed: int | None = field(default=None, metadata=_spec(
         "int", lo=0, optional=True, doc="generate the demo scene here if the file is absent"))
+    demo_scene: str = choice("which demo scene demo_scene_seed generates",
+                             ("church", "facade"), default="church")
 
 
 @dataclass(frozen=True, slots=True)

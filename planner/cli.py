@@ -41,8 +41,13 @@ def _cloud_path(args: argparse.Namespace, config) -> Path:
     if args.cloud is not None:
         return args.cloud
     path = config.cloud_path
-    if config.cloud.demo_scene_seed is not None and not path.exists():
-        from scenes.church import SceneSpec, ensure_scene  # the demo scene only
+    if (config.cloud.demo_scene_seed is not None and not path.exists()
+            and config.cloud.demo_scene == "facade"):
+        from scenes.facade import FacadeSpec, ensure_facade  # the demo scenes only
+
+        ensure_facade(path.parent, FacadeSpec(seed=config.cloud.demo_scene_seed))
+    elif config.cloud.demo_scene_seed is not None and not path.exists():
+        from scenes.church import SceneSpec, ensure_scene
 
         ensure_scene(path.parent, SceneSpec(seed=config.cloud.demo_scene_seed))
     return path

@@ -59,6 +59,25 @@ def check_camera(config: MissionConfig) -> None:
                           f"is already {best:.3g} m")
 
 
+def check_gimbal(plane: Plane, config: MissionConfig) -> None:
+    """A plane no allowed view can face is a ``ConfigError`` naming the gimbal limit:
+    square-on it needs pitch ``asin(-normal_z)`` (a ceiling +90 deg, a floor -90 deg),
+    and P2 allows up to ``max_view_angle`` off that."""
+    cam, p = config.camera, config.planner
+    need = math.asin(max(-1.0, min(1.0, -float(plane.normal[2]))))
+    slack = p.max_view_angle_rad
+    if need - slack > cam.gimbal_pitch_max_rad + 1e-9:
+        key, limit = "gimbal_pitch_max_deg", cam.gimbal_pitch_max_rad
+    elif need + slack < cam.gimbal_pitch_min_rad - 1e-9:
+        key, limit = "gimbal_pitch_min_deg", cam.gimbal_pitch_min_rad
+    else:
+        return
+    raise ConfigError(f"{config.source}: camera: key '{key}' = {math.degrees(limit):g} "
+                      f"cannot face the plane: a square-on view needs pitch "
+                      f"{math.degrees(need):.0f} deg (at most {math.degrees(slack):g} deg off "
+                      "with max_view_angle_deg)")
+
+
 def flight_volume(points_m: np.ndarray, config: MissionConfig) -> tuple[np.ndarray,
                                                                         np.ndarray]:
     """The config's flight volume, else the cloud's bounds less the clearance."""
@@ -103,6 +122,7 @@ def plan_mission(points_m: np.ndarray, config: MissionConfig,
     t = clock()
     plane = fit_plane(points_m, config.box, p, np.random.default_rng(PLANE_SEED))
     times["plane"] = clock() - t
+    check_gimbal(plane, config)
     t = clock()
     samples = sample_plane(plane, p.voxel_size_m)
     cells = decompose(plane, samples, config.camera, p)

@@ -1,0 +1,63 @@
+"""The facade demo (scenes/facade.py, configs/facade.yaml): planned with a pitching
+camera, checked by check-mission on the tilted frustums, and refused by fly-mission
+--dry-run before take-off (no gimbal control yet: a pitched path never flies level)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mission.config import load_mission_config
+from mission.path import read_path_csv
+
+pytestmark = pytest.mark.integration
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "configs" / "facade.yaml"
+
+
+def _run(*args: str, timeout_s: float = 50) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout_s)
+
+
+def test_facade_plan_check_and_dry_run(tmp_path: Path) -> None:
+    out = tmp_path / "plan"
+    done = _run("planner.cli", "--config", str(CONFIG), "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    doc = json.loads((out / "plan.json").read_text())
+    ver = doc["verification"]
+    assert ver["passed"] and ver["coverage"] >= 0.995
+    assert doc["inputs"]["planner"]["clearance_m"] == 1.0
+    assert ver["min_segment_clearance_m"] >= 1.0
+    # the lowest cells (their views reach the ground): seen from above the clearance,
+    # looking down, never from the cell's own height
+    ground_z = -doc["plane"]["origin_m"][2]  # v runs up the wall from the origin
+    low = [p for p in doc["poses"]
+           if p["view_centre_uv_m"][1] - p["view_half_m"][1] < ground_z + 0.3]
+    assert low and all(p["pitch_rad"] < 0 for p in low)
+    assert all(p["position_m"][2] > p["view_centre_uv_m"][1] - ground_z for p in low)
+    path = read_path_csv(out / "path.csv")
+    assert path.pitched and max(abs(r.pitch_rad) for r in path.rows) <= math.pi / 2
+    cloud = load_mission_config(CONFIG).cloud_path
+    box = ["-0.2", "-0.12", "0.05", "12.2", "0.12", "12.2", "0"]
+    check = _run("mission.cli", str(out / "path.csv"), "--config", str(CONFIG), "--cloud",
+                 str(cloud), "--box", *box, "--json")
+    findings = json.loads(check.stdout)["findings"]
+    coverage = [f["message"] for f in findings if f["code"] == "coverage"]
+    assert coverage and float(coverage[0].split("%")[0]) >= 99.5, coverage
+    # without the views, each image answers for the samples it sees most centrally, even
+    # where the railing hides them from it and another image sees them (a known limit,
+    # docs/planner.md): only such P5 findings may be errors
+    errors = [f["message"] for f in findings if f["severity"] == "error"]
+    assert all("P5 occlusion" in m for m in errors), errors
+    fly = _run("link.cli", str(out / "path.csv"), "--config", str(CONFIG), "--dry-run",
+               "--log-dir", str(tmp_path / "log"), timeout_s=20)
+    assert fly.returncode == 1
+    lines = fly.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot point a gimbal" in lines[0], fly.stderr
+    assert not (tmp_path / "log" / "sim_state.jsonl").exists()
