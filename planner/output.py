@@ -106,7 +106,11 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
             for i in range(len(poses))],
         "margin_units": {k: f"{NAMES[k]} ({UNITS[k]})" for k in NAMES},
         "rejected": [{"cell": r.cell, "constraint": r.constraint, "margin": _num(r.margin),
-                      "detail": r.detail} for r in plan.poses.rejected],
+                      "detail": r.detail, "uncovered_area_m2": round(r.area_m2, 4),
+                      "uncovered_polygon_uv_m": [list(c) for c in r.polygon_uv_m],
+                      "uncovered_polygon_m": _list(plane.to_world(np.array(r.polygon_uv_m)))
+                      if r.polygon_uv_m else []}
+                     for r in plan.poses.rejected],
         "fixes": [{"cell": f.cell, "action": f.action, "outcome": f.outcome}
                   for f in plan.poses.fixes],
         "candidates_evaluated": plan.poses.candidates,

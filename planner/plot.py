@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 
 from planner.pipeline import Plan  # noqa: E402
 
@@ -45,6 +45,10 @@ def plot_plan(plan: Plan, points_m: np.ndarray, out_png: Path,
             if np.isfinite(f).all():
                 front.add_patch(Rectangle((f[0], f[1]), f[2] - f[0], f[3] - f[1], fill=False,
                                           ec="#2980b9", lw=0.5, ls="--"))
+    for r in plan.poses.rejected:  # what stays without a view, in red
+        if r.polygon_uv_m:
+            front.add_patch(Polygon(np.array(r.polygon_uv_m), closed=True, fc="#e74c3c",
+                                    ec="#c0392b", alpha=0.5, lw=1.2, zorder=4))
     cam_uv = plane.to_plane(poses.position_m)[:, :2]
     front.scatter(cam_uv[:, 0], cam_uv[:, 1], s=25, c="#8e44ad", zorder=3, label="cameras")
     for i, (u, v) in enumerate(cam_uv):
@@ -52,7 +56,7 @@ def plot_plan(plan: Plan, points_m: np.ndarray, out_png: Path,
     path_uv = plane.to_plane(fp.waypoints_m)[:, :2]
     front.plot(path_uv[:, 0], path_uv[:, 1], c="#27ae60", lw=1.0, label="path")
     front.set_title("wall from its free side (plane u, v; black: cells, blue: actual "
-                    "image footprints)")
+                    "image footprints, red: left without a view)")
     front.set_xlabel("u along the wall (m)")
     front.set_ylabel("v up the wall (m)")
     front.set_aspect("equal")

@@ -24,26 +24,30 @@ constraint that failed most, never dropped silently.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from mission.clearance import ClearanceIndex
 from mission.config import Camera, PlannerParams
 from planner import constraints as C
-from planner.cells import Cells, PlaneSamples, split_cell
-from planner.grid import Grid
+from planner.cells import Cells, PlaneSamples, members_of, split_cell
+from planner.grid import Grid, rays_blocked
 from planner.plane import Plane
 
 GIMBAL_SLACK_RAD = math.radians(1.0)
 """A view needing a pitch beyond the gimbal's range by more than this names the limit."""
-SQUARE, TILT, SPLIT = 0, 1, 2
+SQUARE, TILT, RECUT, SPLIT = 0, 1, 2, 3
 RUNGS = ("square-on (moved within the slack, distance within [min, max])",
-         "tilt and move (gimbal)", "split 2x2")
+         "tilt and move (gimbal)", "re-cut view", "split 2x2")
 """The repair ladder, in the order it is tried: a cell's candidates square-on to it
 first (shifted along the plane within the slack a larger image leaves, at distances from
-the needed one to max_distance_m), then the gimbal's tilted ones, then the cell split.
-Shifting the cell's view rectangle and re-cutting its neighbours is not implemented."""
+the needed one to max_distance_m), then the gimbal's tilted ones; then, for a cell that
+something hides from every pose, its view re-cut (the best pose keeps the largest part
+of the rectangle it sees whole, the rest becomes a view of its own, so the images still
+hold every sample and overlap as verified on their actual footprints); then the split.
+A level camera splits before it re-cuts, so its plans stay exactly what they were
+before the ladder had this rung (re-cutting only what splitting left)."""
 CHEAP = ("P1", "P2", "P3", "P4", "P7")
 ALL = ("P1", "P2", "P3", "P4", "P5", "P7")
 
@@ -67,6 +71,8 @@ class CandidateLattice:
     """With a gimbal: directions in the plane the camera is moved toward (from +u, CCW)."""
     tilt_share: float = 0.97
     """The largest tilt is this share of max_view_angle (a margin left for P2)."""
+    recut_depth: int = 2
+    """How many times a cell's view may be re-cut around what hides part of it."""
     feasible_tolerance: float = 1e-9
     """Margins above minus this count as met (rounding at the boundary)."""
 
@@ -103,6 +109,10 @@ class Rejected:
     constraint: str
     margin: float
     detail: str
+    polygon_uv_m: tuple[tuple[float, float], ...] = ()
+    """The part left without a view: its rectangle's corners on the plane (u, v)."""
+    area_m2: float = 0.0
+    """The object's area inside it."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,6 +144,48 @@ class _Targets:
     ptr: np.ndarray
     members: np.ndarray
     cell: np.ndarray
+    origin: np.ndarray
+    """(t,) the rung a target came from (SQUARE: an original cell, RECUT, SPLIT)."""
+    splits: np.ndarray
+    recuts: np.ndarray
+
+
+@dataclass
+class _Next:
+    """The targets the fixes of one round hand to the next."""
+
+    centre: list = field(default_factory=list)
+    half: list = field(default_factory=list)
+    ptr: list = field(default_factory=lambda: [0])
+    members: list = field(default_factory=list)
+    cell: list = field(default_factory=list)
+    origin: list = field(default_factory=list)
+    splits: list = field(default_factory=list)
+    recuts: list = field(default_factory=list)
+
+    def add(self, centre: np.ndarray, half: np.ndarray, members: np.ndarray, cell: int,
+            origin: int, splits: int, recuts: int) -> None:
+        """Queue one target."""
+        self.centre.append(centre)
+        self.half.append(half)
+        self.members.append(members)
+        self.ptr.append(self.ptr[-1] + len(members))
+        self.cell.append(cell)
+        self.origin.append(origin)
+        self.splits.append(splits)
+        self.recuts.append(recuts)
+
+    def targets(self) -> _Targets:
+        """As arrays."""
+        return _Targets(np.array(self.centre).reshape(-1, 2),
+                        np.array(self.half).reshape(-1, 2),
+                        np.array(self.ptr, dtype=np.int64),
+                        (np.concatenate(self.members) if self.members
+                         else np.zeros(0, dtype=np.int64)),
+                        np.array(self.cell, dtype=np.int64),
+                        np.array(self.origin, dtype=np.int64),
+                        np.array(self.splits, dtype=np.int64),
+                        np.array(self.recuts, dtype=np.int64))
 
 
 def cell_corners(plane: Plane, centre_uv: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -331,67 +383,138 @@ def _failure(t: int, owner: np.ndarray, margins: dict[str, np.ndarray],
     return worst, best, detail
 
 
+def _recut(targets: _Targets, t: int, cand: int, pos: np.ndarray, samples: PlaneSamples,
+           world_samples: np.ndarray, grid: Grid, params: PlannerParams
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int] | None:
+    """Re-cut target ``t``'s rectangle around what hides part of it from pose ``cand``:
+    the largest part on one side of every hidden sample (cut along u or v just before
+    the nearest one) stays with the pose, the rest gets a view of its own. Returns (kept
+    centre, kept half, rest centre, rest half, kept count, hidden count), or None when
+    nothing is hidden or no side keeps a sample."""
+    mem = targets.members[targets.ptr[t]:targets.ptr[t + 1]]
+    blocked = rays_blocked(grid, np.repeat(pos[cand][None], len(mem), 0), world_samples[mem],
+                           C.occlusion_skip_m(params.ransac_distance_m),
+                           C.OcclusionSettings().point_radius_m)
+    if not blocked.any() or blocked.all():
+        return None
+    uv = samples.uv_m[mem]
+    hidden = uv[blocked]
+    lo = targets.centre_uv[t] - targets.half[t]
+    hi = targets.centre_uv[t] + targets.half[t]
+    gap = samples.pixel_m * 1e-3  # the cut lies just before the hidden sample
+    best = None
+    for axis in (0, 1):
+        for keep_low in (True, False):
+            k_lo, k_hi = lo.copy(), hi.copy()
+            if keep_low:
+                k_hi[axis] = hidden[:, axis].min() - gap
+            else:
+                k_lo[axis] = hidden[:, axis].max() + gap
+            inside = ((uv >= k_lo) & (uv <= k_hi)).all(axis=1)
+            if k_hi[axis] > k_lo[axis] and (best is None or inside.sum() > best[0].sum()):
+                best = (inside, k_lo, k_hi)
+    if best is None or not best[0].any():
+        return None
+    inside, k_lo, k_hi = best
+    rest = uv[~inside]
+    r_lo = np.maximum(rest.min(axis=0) - samples.pixel_m / 2, lo)
+    r_hi = np.minimum(rest.max(axis=0) + samples.pixel_m / 2, hi)
+    return ((k_lo + k_hi) / 2, (k_hi - k_lo) / 2, (r_lo + r_hi) / 2, (r_hi - r_lo) / 2,
+            int(inside.sum()), int(blocked.sum()))
+
+
 def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
                  index: ClearanceIndex, camera: Camera, params: PlannerParams,
                  position_tolerance_m: float,
                  lattice: CandidateLattice = CandidateLattice()) -> PoseResult:
-    """Pick the cheapest feasible pose for every cell; split and report the rest."""
+    """Pick the cheapest feasible pose for every cell; climb the repair ladder
+    (``RUNGS``) for the rest and report what still fails."""
+    n = len(cells)
+    zeros = np.zeros(n, dtype=np.int64)
     targets = _Targets(cells.centre_uv_m, cells.half_m, cells.ptr, cells.members,
-                       np.arange(len(cells)))
+                       np.arange(n), np.full(n, SQUARE), zeros, zeros)
     views_c, views_h, views_cell = [], [], []
     out_pos, out_yaw, out_dist, out_cost, out_pitch, out_rung = [], [], [], [], [], []
     out_margins: dict[str, list] = {k: [] for k in ALL}
     rejected: list[Rejected] = []
     fixes: list[Fix] = []
     total = 0
-    for depth in range(lattice.split_depth + 1):
+    world_samples = plane.to_world(samples.uv_m)
+
+    def accept(cand: np.ndarray, centre: np.ndarray, half: np.ndarray, cell: np.ndarray,
+               rung: np.ndarray, place: tuple, p5: np.ndarray | None = None) -> None:
+        pos, dist, yaw, pitch, cost, margins = place
+        views_c.append(centre)
+        views_h.append(half)
+        views_cell.append(cell)
+        out_pos.append(pos[cand])
+        out_yaw.append(yaw[cand])
+        out_dist.append(dist[cand])
+        out_cost.append(cost[cand])
+        out_pitch.append(pitch[cand])
+        out_rung.append(rung)
+        for k in ALL:
+            out_margins[k].append(margins[k][cand] if k != "P5" or p5 is None else p5)
+
+    for _ in range(lattice.split_depth + lattice.recut_depth + 1):
         if len(targets.centre_uv) == 0:
             break
         chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins = _place(
             plane, targets, samples, grid, index, camera, params, position_tolerance_m,
             lattice)
+        place = (pos, dist, yaw, pitch, cost, margins)
         total += len(pos)
         ok = chosen >= 0
         c = chosen[ok]
-        views_c.append(targets.centre_uv[ok])
-        views_h.append(targets.half[ok])
-        views_cell.append(targets.cell[ok])
-        out_pos.append(pos[c])
-        out_yaw.append(yaw[c])
-        out_dist.append(dist[c])
-        out_cost.append(cost[c])
-        out_pitch.append(pitch[c])
-        out_rung.append(np.where(tilted[c], TILT, SQUARE) if depth == 0
-                        else np.full(len(c), SPLIT))
-        for k in ALL:
-            out_margins[k].append(margins[k][c])
-        failed = np.flatnonzero(~ok)
-        next_c, next_h, next_ptr, next_mem, next_cell = [], [], [0], [], []
-        for t in failed:
+        origin = targets.origin[ok]
+        accept(c, targets.centre_uv[ok], targets.half[ok], targets.cell[ok],
+               np.where(origin == SQUARE, np.where(tilted[c], TILT, SQUARE), origin), place)
+        nxt = _Next()
+        for t in np.flatnonzero(~ok):
             cell = int(targets.cell[t])
             constraint, margin, detail = _failure(t, owner, margins, lattice)
             if constraint in ("P2", "P7"):  # geometry: say if a gimbal limit is why
                 detail += _gimbal_note(owner == t, wanted, camera)
-            if depth < lattice.split_depth:
-                sub_c, sub_h, sub_ptr, sub_mem = split_cell(
-                    _as_cells(targets, t), 0, params.overlap_x, params.overlap_y, samples)
-                fixes.append(Fix(cell, "split 2x2", f"{len(sub_c)} sub-views with points "
-                                 f"after: {detail}"))
-                for j in range(len(sub_c)):
-                    next_c.append(sub_c[j])
-                    next_h.append(sub_h[j])
-                    mem = sub_mem[sub_ptr[j]:sub_ptr[j + 1]]
-                    next_mem.append(mem)
-                    next_ptr.append(next_ptr[-1] + len(mem))
-                    next_cell.append(cell)
-            else:
+            splits, recuts = int(targets.splits[t]), int(targets.recuts[t])
+            rungs = (RECUT, SPLIT) if camera.pitches else (SPLIT, RECUT)
+            done = False
+            for rung in rungs:
+                if rung == SPLIT and splits < lattice.split_depth:
+                    sub_c, sub_h, sub_ptr, sub_mem = split_cell(
+                        _as_cells(targets, t), 0, params.overlap_x, params.overlap_y, samples)
+                    fixes.append(Fix(cell, "split 2x2", f"{len(sub_c)} sub-views with "
+                                     f"points after: {detail}"))
+                    for j in range(len(sub_c)):
+                        nxt.add(sub_c[j], sub_h[j], sub_mem[sub_ptr[j]:sub_ptr[j + 1]], cell,
+                                SPLIT, splits + 1, recuts)
+                    done = True
+                elif rung == RECUT and constraint == "P5" and recuts < lattice.recut_depth:
+                    tested = np.flatnonzero((owner == t) & ~np.isnan(margins["P5"]))
+                    cand = int(tested[np.argmax(margins["P5"][tested])])
+                    cut = _recut(targets, t, cand, pos, samples, world_samples, grid, params)
+                    if cut is None:
+                        continue
+                    k_c, k_h, r_c, r_h, kept, hidden = cut
+                    accept(np.array([cand]), k_c[None], k_h[None], np.array([cell]),
+                           np.array([RECUT]), place, np.zeros(1))
+                    r_ptr, r_mem = members_of(samples, r_c[None], r_h[None])
+                    nxt.add(r_c, r_h, r_mem, cell, RECUT, splits, recuts + 1)
+                    fixes.append(Fix(cell, "re-cut view", f"the best pose keeps {kept} "
+                                     f"samples it sees whole; {len(r_mem)} go to a new view "
+                                     f"({hidden} were hidden) after: {detail}"))
+                    done = True
+                if done:
+                    break
+            if not done:
                 rejected.append(Rejected(cell, constraint, margin,
-                                         f"cell {cell}: {constraint} {detail}"))
-        targets = _Targets(np.array(next_c).reshape(-1, 2), np.array(next_h).reshape(-1, 2),
-                           np.array(next_ptr, dtype=np.int64),
-                           (np.concatenate(next_mem) if next_mem
-                            else np.zeros(0, dtype=np.int64)),
-                           np.array(next_cell, dtype=np.int64))
+                                         f"cell {cell}: {constraint} {detail}",
+                                         _outline(targets, t),
+                                         _area_m2(targets, t, samples)))
+        targets = nxt.targets()
+    for t in range(len(targets.centre_uv)):  # out of rounds: what is left stays uncovered
+        rejected.append(Rejected(int(targets.cell[t]), "P5", math.nan,
+                                 f"cell {int(targets.cell[t])}: no rounds left for it",
+                                 _outline(targets, t), _area_m2(targets, t, samples)))
     poses = Poses(np.concatenate(views_c), np.concatenate(views_h),
                   np.concatenate(views_cell).astype(int), np.concatenate(out_pos),
                   np.concatenate(out_yaw), np.concatenate(out_dist),
@@ -403,6 +526,18 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
         fixes[fix_index] = Fix(fix.cell, fix.action, f"{fix.outcome}; {placed} placed")
     return PoseResult(poses, tuple(rejected), tuple(fixes), total,
                       np.concatenate(out_rung).astype(int))
+
+
+def _outline(targets: _Targets, t: int) -> tuple[tuple[float, float], ...]:
+    """The (u, v) corners (m) of target ``t``'s rectangle, counter-clockwise."""
+    c, h = targets.centre_uv[t], targets.half[t]
+    return tuple((float(c[0] + sx * h[0]), float(c[1] + sy * h[1]))
+                 for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1)))
+
+
+def _area_m2(targets: _Targets, t: int, samples: PlaneSamples) -> float:
+    """The object's area inside target ``t`` (its raster pixels holding points, m^2)."""
+    return float((targets.ptr[t + 1] - targets.ptr[t]) * samples.pixel_m ** 2)
 
 
 def _as_cells(targets: _Targets, t: int) -> Cells:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 from rich.console import Console
 from rich.table import Table
@@ -16,10 +18,11 @@ def summary_table(document: dict) -> Table:
     ver = document.get("verification", {})
     table.add_row("cells", str(len(document["cells"])))
     table.add_row("poses (images)", str(len(poses)))
-    table.add_row("local fixes", "; ".join(f"cell {f['cell']}: {f['action']}"
-                                           for f in document["fixes"]) or "none")
-    table.add_row("rejected cells", "; ".join(r["detail"] for r in document["rejected"])
-                  or "none")
+    table.add_row("local fixes", f"{len(document['fixes'])} (table below)"
+                  if document["fixes"] else "none")
+    table.add_row("rejected cells", f"{len(document['rejected'])}, "
+                  f"{sum(r['uncovered_area_m2'] for r in document['rejected']):.2f} m^2 "
+                  "(table below)" if document["rejected"] else "none")
     if ver:
         table.add_row("coverage", f"{ver['coverage']:.2%} (every point ray-tested)")
         table.add_row("verification", "passed" if ver["passed"] else
@@ -40,6 +43,33 @@ def summary_table(document: dict) -> Table:
     return table
 
 
+def ladder_table(document: dict) -> Table | None:
+    """One row per cell the repair ladder touched: the rungs tried, the images placed by
+    each, and what still fails (constraint, best margin, uncovered area); None if none."""
+    touched = sorted({f["cell"] for f in document["fixes"]}
+                     | {r["cell"] for r in document["rejected"]})
+    if not touched:
+        return None
+    table = Table(title="repair ladder, per cell")
+    for name in ("cell", "tried", "images placed", "still failing"):
+        table.add_column(name, justify="right" if name == "cell" else "left")
+    for cell in touched:
+        tried = Counter(f["action"] for f in document["fixes"] if f["cell"] == cell)
+        placed = Counter(p["ladder"] for p in document["poses"] if p["cell"] == cell)
+        failing = [f"{r['constraint']} best margin {r['margin']:.3g}, "
+                   f"{r['uncovered_area_m2']:.2f} m^2" if r["margin"] is not None
+                   else f"{r['constraint']}, {r['uncovered_area_m2']:.2f} m^2"
+                   for r in document["rejected"] if r["cell"] == cell]
+        table.add_row(str(cell), ", ".join(f"{k} x{v}" for k, v in tried.items()),
+                      ", ".join(f"{v} {k.split(' (')[0]}" for k, v in placed.items()) or "0",
+                      "; ".join(failing) or "-")
+    return table
+
+
 def print_summary(document: dict, console: Console | None = None) -> None:
-    """Print the summary table (to ``console`` or stdout)."""
-    (console or Console()).print(summary_table(document))
+    """Print the summary table and the repair ladder's (to ``console`` or stdout)."""
+    console = console or Console()
+    console.print(summary_table(document))
+    ladder = ladder_table(document)
+    if ladder is not None:
+        console.print(ladder)

@@ -41,6 +41,14 @@ def test_facade_plan_check_and_dry_run(tmp_path: Path) -> None:
            if p["view_centre_uv_m"][1] - p["view_half_m"][1] < ground_z + 0.3]
     assert low and all(p["pitch_rad"] < 0 for p in low)
     assert all(p["position_m"][2] > p["view_centre_uv_m"][1] - ground_z for p in low)
+    # the repair ladder: tilted views and re-cut views did the work; whatever is left is
+    # named with its area and outline
+    rungs = {p["ladder"].split(" (")[0] for p in doc["poses"]}
+    assert {"tilt and move", "re-cut view"} <= rungs
+    for r in doc["rejected"]:
+        assert r["constraint"] and r["uncovered_area_m2"] > 0
+        assert len(r["uncovered_polygon_m"]) == 4 and len(r["uncovered_polygon_uv_m"]) == 4
+    assert sum(r["uncovered_area_m2"] for r in doc["rejected"]) < 1.0
     path = read_path_csv(out / "path.csv")
     assert path.pitched and max(abs(r.pitch_rad) for r in path.rows) <= math.pi / 2
     cloud = load_mission_config(CONFIG).cloud_path
