@@ -6,7 +6,8 @@ of severity ``error`` (not fit to fly), ``warning`` (flyable, look at it) or ``i
 into ``MissionPath.rows``; the CSV line is the index + 2) where one applies, and gives
 the numbers with their units.
 
-Checked: the row count and the start row, finite numbers, yaw range, segment lengths,
+Checked: the row count and the start row, finite numbers, yaw range, the camera pitch
+against the gimbal's range, segment lengths,
 altitude above the take-off point and below ``max_altitude_m``, the geofence (the
 planner's flight volume, or the cloud's bounds less the clearance, plus
 ``geofence_margin_m``), the flight time with take-off, captures, return and landing
@@ -25,7 +26,7 @@ from typing import Any, Literal
 import numpy as np
 
 from mission.clearance import clearance_index, clearance_m, segment_clearance_m
-from mission.config import PlannerParams, VehicleConfig
+from mission.config import Camera, PlannerParams, VehicleConfig
 from mission.frames import Alignment, wrap_pi
 from mission.path import MissionPath, PathRow
 from mission.trajectory import plan_timing, segment_motion
@@ -292,18 +293,42 @@ def _check_clearance(path: MissionPath, clearance_needed_m: float | None,
     return out
 
 
+_PITCH_ROUNDING_RAD = 1e-6
+"""path.csv keeps pitch to a microradian: a planned pitch at a gimbal limit may read
+back this far beyond it."""
+
+
+def _check_pitch(path: MissionPath, camera: Camera | None) -> list[Finding]:
+    """Every row's camera pitch within the gimbal's range (a level camera: 0)."""
+    if camera is None:
+        return [Finding("warning", "pitch", path.pitched[0], f"{len(path.pitched)} rows "
+                        "pitch the camera; not checked against a gimbal range (give a "
+                        "mission config)")] if path.pitched else []
+    lo, hi = camera.gimbal_pitch_min_rad, camera.gimbal_pitch_max_rad
+    out = []
+    for i, row in enumerate(path.rows):
+        if not lo - _PITCH_ROUNDING_RAD <= row.pitch_rad <= hi + _PITCH_ROUNDING_RAD:
+            key = "gimbal_pitch_max_deg" if row.pitch_rad > hi else "gimbal_pitch_min_deg"
+            out.append(Finding("error", "pitch", i, f"pitch {math.degrees(row.pitch_rad):.2f} "
+                               f"deg is beyond the camera's {key} = "
+                               f"{math.degrees(hi if row.pitch_rad > hi else lo):g}"))
+    return out
+
+
 def check_mission(path: MissionPath, vehicle: VehicleConfig, *,
                   planner: PlannerParams | None = None, cloud_points: Any = None,
-                  limits: CheckLimits | None = None) -> list[Finding]:
+                  limits: CheckLimits | None = None,
+                  camera: Camera | None = None) -> list[Finding]:
     """Validate ``path`` for ``vehicle``; errors first, then warnings, then infos.
 
     ``planner`` adds the start position, the flight volume and ``clearance_m``;
+    ``camera`` the gimbal's pitch range (without it a pitched path is a warning);
     ``cloud_points`` ((n, 3) float array in the cloud frame, or a tree that
     ``mission.clearance.clearance_m`` accepts) adds clearance checks and, without a
     configured flight volume, the geofence from its bounds.
     """
     limits = limits or CheckLimits()
-    findings = _check_rows(path, planner, limits)
+    findings = _check_rows(path, planner, limits) + _check_pitch(path, camera)
     if path.rows and _finite(path.rows[0]):
         findings += _check_segments(path, limits)
         findings += _check_altitude(path, vehicle)

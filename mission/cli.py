@@ -153,7 +153,8 @@ def run_checks(args: argparse.Namespace) -> list[Finding]:
         from mission.cloud import read_cloud  # open3d loads only when a cloud is given
 
         points = read_cloud(args.cloud, _cloud_source(args.cloud, args.up_axis, mission))
-    findings = check_mission(path, vehicle, planner=planner, cloud_points=points)
+    findings = check_mission(path, vehicle, planner=planner, cloud_points=points,
+                             camera=mission.camera if mission is not None else None)
     if box is not None and mission is not None:
         findings = sort_findings(findings + _coverage_findings(path, mission, points, box))
     return findings

@@ -9,7 +9,8 @@ a file without it means 0 everywhere, and it is written only when some pitch is 
 so a level-camera plan's file is unchanged.
 
 The thesis's MRS format is headerless ``x,y,z,yaw`` sampled every ``dt``: a run of
-identical rows is a hover, and a hover of at least ``hold_s`` is a capture point.
+identical rows is a hover, and a hover of at least ``hold_s`` is a capture point. A
+fifth column, when the first line has one, is the camera pitch (rad).
 """
 
 from __future__ import annotations
@@ -189,14 +190,19 @@ def parse_padded(text: str, source: str, dt_s: float, hold_s: float) -> MissionP
     """
     if not (dt_s > 0 and math.isfinite(dt_s)):
         raise InputError(f"{source}: dt must be a positive number of seconds, got {dt_s}")
-    columns = ("x", "y", "z", "yaw")
     samples: list[tuple[float, ...]] = []
     try:
         lines = list(_lines(text))
     except InputError as error:
         raise InputError(f"{source}: {error}") from None
+    columns = ("x", "y", "z", "yaw") + (("pitch",) if lines and len(lines[0][1]) == 5
+                                        else ())
     for number, fields in lines:
         samples.append(tuple(_parse_row(fields, f"{source}: line {number}", columns)))
+    for number, values in zip((n for n, _ in lines), samples, strict=True):
+        if len(values) == 5 and abs(values[4]) > math.pi / 2:
+            raise InputError(f"{source}: line {number}, column 'pitch': {values[4]:g} rad "
+                             "is outside [-pi/2, pi/2]")
     if not samples:
         raise InputError(f"{source}: no rows")
     rows: list[PathRow] = []
@@ -206,9 +212,10 @@ def parse_padded(text: str, source: str, dt_s: float, hold_s: float) -> MissionP
         while j + 1 < len(samples) and samples[j + 1] == samples[i]:
             j += 1
         held_s = (j - i) * dt_s
-        x, y, z, yaw = samples[i]
+        x, y, z, yaw = samples[i][:4]
+        pitch = samples[i][4] if len(samples[i]) == 5 else 0.0
         capture = j > i and held_s >= hold_s - 1e-9
-        rows.append(PathRow(x, y, z, yaw, held_s if capture else 0.0, capture))
+        rows.append(PathRow(x, y, z, yaw, held_s if capture else 0.0, capture, pitch))
         i = j + 1
     return MissionPath(tuple(rows), source)
 

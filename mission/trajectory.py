@@ -227,24 +227,41 @@ def sample(path: MissionPath, limits: VehicleConfig, dt_s: float) -> list[CloudP
     finds the same captures. Segments are sampled at ``dt_s, 2 dt_s, ...`` after
     leaving a row and end exactly on the next row.
     """
+    return [pose for pose, _ in _samples(path, limits, dt_s)]
+
+
+def sample_pitch(path: MissionPath, limits: VehicleConfig, dt_s: float) -> list[float]:
+    """The camera pitch (rad) of each of ``sample``'s poses: the row's while it holds,
+    the next row's on the way to it."""
+    return [path.rows[row].pitch_rad for _, row in _samples(path, limits, dt_s)]
+
+
+def _samples(path: MissionPath, limits: VehicleConfig,
+             dt_s: float) -> list[tuple[CloudPose, int]]:
+    """``sample``'s poses, each with the row whose camera pitch applies."""
     if not (dt_s > 0 and math.isfinite(dt_s)):
         raise ValueError(f"dt must be a positive number of seconds, got {dt_s}")
     timing = plan_timing(path, limits)
-    samples: list[CloudPose] = []
+    samples: list[tuple[CloudPose, int]] = []
     for i, row in enumerate(path.rows):
         if i == 0:
-            samples.append(_pose(row))
-        samples.extend([_pose(row)] * _steps(_hold_s(row), dt_s))
+            samples.append((_pose(row), i))
+        samples.extend([(_pose(row), i)] * _steps(_hold_s(row), dt_s))
         if i < len(timing.segments):
             seg = timing.segments[i]
             steps = _steps(seg.duration_s, dt_s)
             if steps == 0:  # a duplicate row: nothing moves, no sample to add
                 continue
-            samples.extend(seg.at(k * dt_s)[0] for k in range(1, steps))
-            samples.append(seg.end)
+            samples.extend((seg.at(k * dt_s)[0], i + 1) for k in range(1, steps))
+            samples.append((seg.end, i + 1))
     return samples
 
 
-def format_padded(samples: list[CloudPose]) -> str:
-    """Text of the padded format: headerless ``x,y,z,yaw`` lines (m, m, m, rad)."""
-    return "".join(f"{p.x_m:.4f},{p.y_m:.4f},{p.z_m:.4f},{p.yaw_rad:.6f}\n" for p in samples)
+def format_padded(samples: list[CloudPose], pitch_rad: list[float] | None = None) -> str:
+    """Text of the padded format: headerless ``x,y,z,yaw`` lines (m, m, m, rad), with a
+    fifth ``pitch`` column (rad) when some sample's pitch is not 0."""
+    if pitch_rad is None or not any(pitch_rad):
+        return "".join(f"{p.x_m:.4f},{p.y_m:.4f},{p.z_m:.4f},{p.yaw_rad:.6f}\n"
+                       for p in samples)
+    return "".join(f"{p.x_m:.4f},{p.y_m:.4f},{p.z_m:.4f},{p.yaw_rad:.6f},{t:.6f}\n"
+                   for p, t in zip(samples, pitch_rad, strict=True))

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mission.path import MissionPath, PathRow, write_path_csv
-from mission.trajectory import format_padded, plan_timing, sample
+from mission.trajectory import format_padded, plan_timing, sample, sample_pitch
 from planner.constraints import NAMES, UNITS
 from planner.pipeline import Plan
 from planner.poses import RUNGS
@@ -152,7 +152,9 @@ def write_plan(out: Path, plan: Plan, document: dict, padded_dt_s: float | None,
         write_path_csv(tmp / PATH_CSV, path)
         (tmp / PLAN_JSON).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
         if padded_dt_s is not None:
-            text = format_padded(sample(path, plan.config.vehicle, padded_dt_s))
+            vehicle = plan.config.vehicle
+            text = format_padded(sample(path, vehicle, padded_dt_s),
+                                 sample_pitch(path, vehicle, padded_dt_s))
             (tmp / PADDED_TXT).write_text(text, encoding="utf-8")
         if plot is not None:
             plot(tmp / PLAN_PNG)

@@ -21,7 +21,7 @@ from mission.checks import (
     flight_volume,
     is_fit_to_fly,
 )
-from mission.config import load_planner_params, load_vehicle
+from mission.config import load_camera, load_planner_params, load_vehicle
 from mission.path import MissionPath, PathRow, format_path_csv
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -98,6 +98,22 @@ def test_yaw_values() -> None:
     assert ("yaw", 1) in _codes(findings, "error")
     assert ("yaw", 2) in _codes(findings, "warning")
     assert ("yaw", 1) not in _codes(findings, "warning")
+
+
+def test_pitch_against_the_gimbal_range() -> None:
+    gimbal = load_camera(CONFIGS / "camera_gimbal.yaml")  # -90 .. +30 deg
+    down = dataclasses.replace(SHOT, pitch_rad=-math.pi / 2)
+    up = dataclasses.replace(SHOT, pitch_rad=math.radians(45))
+    findings = check_mission(_path(START, down, up, START), VEHICLE, camera=gimbal)
+    assert _codes(findings, "error") >= {("pitch", 2)} and ("pitch", 1) not in \
+        _codes(findings, "error")
+    assert "pitch 45.00 deg is beyond the camera's gimbal_pitch_max_deg = 30" in next(
+        f.message for f in findings if f.code == "pitch")
+    level = load_camera(CONFIGS / "camera.yaml")
+    assert ("pitch", 1) in _codes(check_mission(_path(START, down), VEHICLE, camera=level),
+                                  "error")
+    assert ("pitch", 1) in _codes(check_mission(_path(START, down), VEHICLE), "warning")
+    assert not [f for f in check_mission(GOOD, VEHICLE, camera=level) if f.code == "pitch"]
 
 
 def test_hold_times() -> None:

@@ -13,7 +13,13 @@ from hypothesis import strategies as st
 
 from mission.config import VehicleConfig, load_vehicle
 from mission.path import MissionPath, PathRow, parse_padded
-from mission.trajectory import format_padded, plan_timing, sample, segment_motion
+from mission.trajectory import (
+    format_padded,
+    plan_timing,
+    sample,
+    sample_pitch,
+    segment_motion,
+)
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 BASE = load_vehicle(CONFIGS / "vehicle.yaml")
@@ -168,6 +174,19 @@ def test_sample_round_trips_through_the_padded_format() -> None:
     steps = np.diff(np.array([[p.x_m, p.y_m, p.z_m] for p in samples]), axis=0)
     assert np.max(np.hypot(steps[:, 0], steps[:, 1])) <= LIMITS.max_speed_h_m_s * dt + 1e-9
     assert np.max(np.abs(steps[:, 2])) <= LIMITS.max_speed_v_m_s * dt + 1e-9
+
+
+def test_padded_format_keeps_the_pitch() -> None:
+    dt = 0.2
+    pitched = MissionPath(tuple(dataclasses.replace(r, pitch_rad=-0.5) if r.capture else r
+                                for r in MISSION.rows), "pitched")
+    text = format_padded(sample(pitched, LIMITS, dt), sample_pitch(pitched, LIMITS, dt))
+    assert len(text.splitlines()[0].split(",")) == 5
+    back = parse_padded(text, "padded", dt, LIMITS.hold_s)
+    assert [back.rows[i].pitch_rad for i in back.captures] == [-0.5, -0.5]
+    assert back.rows[0].pitch_rad == 0.0
+    level = format_padded(sample(MISSION, LIMITS, dt), sample_pitch(MISSION, LIMITS, dt))
+    assert level == format_padded(sample(MISSION, LIMITS, dt))
 
 
 def test_sample_rejects_bad_dt() -> None:
