@@ -89,10 +89,13 @@ def flight_volume(points_m: np.ndarray, config: MissionConfig) -> tuple[np.ndarr
 
 def candidate_region(plane: Plane, cells: Cells, config: MissionConfig) -> tuple[np.ndarray,
                                                                                  np.ndarray]:
-    """Bounding box of everywhere a candidate pose can be, and the start."""
+    """Bounding box of everywhere a candidate pose can be, and the start (with a gimbal,
+    also the tilted candidates' in-plane reach)."""
     p, cam = config.planner, config.camera
     slack = np.array([p.max_distance_m * math.tan(cam.hfov_rad / 2),
                       p.max_distance_m * math.tan(cam.vfov_rad / 2)])
+    if cam.pitches:  # the gimbal's candidates stand off the normal by the view angle
+        slack = np.maximum(slack, p.max_distance_m * math.sin(p.max_view_angle_rad))
     lo = (cells.centre_uv_m - cells.half_m).min(axis=0) - slack
     hi = (cells.centre_uv_m + cells.half_m).max(axis=0) + slack
     corners = [plane.to_world(np.array([[u, v]]), d)[0] for u in (lo[0], hi[0])
