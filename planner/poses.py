@@ -385,24 +385,24 @@ def _failure(t: int, owner: np.ndarray, margins: dict[str, np.ndarray],
 
 def _recut(targets: _Targets, t: int, cand: int, pos: np.ndarray, samples: PlaneSamples,
            world_samples: np.ndarray, grid: Grid, params: PlannerParams
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int] | None:
+           ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]]:
     """Re-cut target ``t``'s rectangle around what hides part of it from pose ``cand``:
-    the largest part on one side of every hidden sample (cut along u or v just before
-    the nearest one) stays with the pose, the rest gets a view of its own. Returns (kept
-    centre, kept half, rest centre, rest half, kept count, hidden count), or None when
-    nothing is hidden or no side keeps a sample."""
+    a part on one side of every hidden sample (cut along u or v just before the nearest
+    one) stays with the pose, the rest gets a view of its own. Returns the possible cuts,
+    the one keeping most samples first: (kept centre, kept half, rest centre, rest half,
+    kept count, hidden count); none when nothing is hidden or no side keeps a sample."""
     mem = targets.members[targets.ptr[t]:targets.ptr[t + 1]]
     blocked = rays_blocked(grid, np.repeat(pos[cand][None], len(mem), 0), world_samples[mem],
                            C.occlusion_skip_m(params.ransac_distance_m),
                            C.OcclusionSettings().point_radius_m)
     if not blocked.any() or blocked.all():
-        return None
+        return []
     uv = samples.uv_m[mem]
     hidden = uv[blocked]
     lo = targets.centre_uv[t] - targets.half[t]
     hi = targets.centre_uv[t] + targets.half[t]
     gap = samples.pixel_m * 1e-3  # the cut lies just before the hidden sample
-    best = None
+    cuts = []
     for axis in (0, 1):
         for keep_low in (True, False):
             k_lo, k_hi = lo.copy(), hi.copy()
@@ -411,16 +411,14 @@ def _recut(targets: _Targets, t: int, cand: int, pos: np.ndarray, samples: Plane
             else:
                 k_lo[axis] = hidden[:, axis].max() + gap
             inside = ((uv >= k_lo) & (uv <= k_hi)).all(axis=1)
-            if k_hi[axis] > k_lo[axis] and (best is None or inside.sum() > best[0].sum()):
-                best = (inside, k_lo, k_hi)
-    if best is None or not best[0].any():
-        return None
-    inside, k_lo, k_hi = best
-    rest = uv[~inside]
-    r_lo = np.maximum(rest.min(axis=0) - samples.pixel_m / 2, lo)
-    r_hi = np.minimum(rest.max(axis=0) + samples.pixel_m / 2, hi)
-    return ((k_lo + k_hi) / 2, (k_hi - k_lo) / 2, (r_lo + r_hi) / 2, (r_hi - r_lo) / 2,
-            int(inside.sum()), int(blocked.sum()))
+            if k_hi[axis] <= k_lo[axis] or not inside.any():
+                continue
+            rest = uv[~inside]
+            r_lo = np.maximum(rest.min(axis=0) - samples.pixel_m / 2, lo)
+            r_hi = np.minimum(rest.max(axis=0) + samples.pixel_m / 2, hi)
+            cuts.append(((k_lo + k_hi) / 2, (k_hi - k_lo) / 2, (r_lo + r_hi) / 2,
+                         (r_hi - r_lo) / 2, int(inside.sum()), int(blocked.sum())))
+    return sorted(cuts, key=lambda cut: -cut[4])
 
 
 def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
@@ -491,7 +489,9 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
                 elif rung == RECUT and constraint == "P5" and recuts < lattice.recut_depth:
                     tested = np.flatnonzero((owner == t) & ~np.isnan(margins["P5"]))
                     cand = int(tested[np.argmax(margins["P5"][tested])])
-                    cut = _recut(targets, t, cand, pos, samples, world_samples, grid, params)
+                    cut = _first_cut(_recut(targets, t, cand, pos, samples, world_samples,
+                                            grid, params), plane, pos[cand], yaw[cand],
+                                     pitch[cand] if camera.pitches else None, params)
                     if cut is None:
                         continue
                     k_c, k_h, r_c, r_h, kept, hidden = cut
@@ -526,6 +526,20 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
         fixes[fix_index] = Fix(fix.cell, fix.action, f"{fix.outcome}; {placed} placed")
     return PoseResult(poses, tuple(rejected), tuple(fixes), total,
                       np.concatenate(out_rung).astype(int))
+
+
+def _first_cut(cuts: list, plane: Plane, position_m: np.ndarray, yaw_rad: float,
+               pitch_rad: float | None, params: PlannerParams):
+    """The first cut whose kept view the pose still sees within the view angle (P2 is
+    taken at a view's centre, and the kept part's centre moved), or None."""
+    for cut in cuts:
+        p2 = C.p2_view_angle_margin(position_m[None], plane.to_world(cut[0][None]),
+                                    plane.normal, params.max_view_angle_rad,
+                                    np.array([yaw_rad]),
+                                    None if pitch_rad is None else np.array([pitch_rad]))
+        if p2[0] >= 0:
+            return cut
+    return None
 
 
 def _outline(targets: _Targets, t: int) -> tuple[tuple[float, float], ...]:

@@ -59,8 +59,9 @@ def test_every_config_file_loads(path: Path) -> None:
     data = yaml.safe_load(path.read_text())
     loaders = {"camera.yaml": load_camera, "planner.yaml": load_planner_params,
                "vehicle.yaml": load_vehicle}
-    if path.name in loaders:
-        loaded = loaders[path.name](path)
+    kind = path.name.split("_")[0].removesuffix(".yaml") + ".yaml"  # camera_gimbal.yaml
+    if kind in loaders:
+        loaded = loaders[kind](path)
     elif isinstance(data, dict) and "vehicle" in data and "box" in data:
         loaded = load_mission_config(path)
         assert isinstance(loaded, MissionConfig)

@@ -49,3 +49,14 @@ def test_a_gimbal_that_cannot_face_the_ceiling_is_refused(tmp_path: Path, capsys
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and key in err and "needs pitch 90 deg" in err
     assert not out.exists()
+
+
+def test_demo_church_ceiling_planned_looking_up(tmp_path: Path) -> None:
+    """configs/church_ceiling.yaml: the nave's ceiling, 14 m up, above the chandelier."""
+    config = Path(__file__).resolve().parents[2] / "configs" / "church_ceiling.yaml"
+    out = tmp_path / "plan"
+    assert main(["--config", str(config), "--out", str(out)]) == 0
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["verification"]["passed"] and doc["verification"]["coverage"] >= 0.995
+    assert not doc["rejected"]
+    assert min(np.degrees(p["pitch_rad"]) for p in doc["poses"]) > 60
