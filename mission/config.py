@@ -272,6 +272,9 @@ class CloudSource:
         "int", lo=0, optional=True, doc="generate the demo scene here if the file is absent"))
     demo_scene: str = choice("which demo scene demo_scene_seed generates",
                              ("church", "facade"), default="church")
+    max_points: int = whole("the memory budget: a cloud with more points is refused before "
+                            "it is read (plan-mission peaks near 125 B per point)", lo=1,
+                            default=12_000_000)
 
 
 @dataclass(frozen=True, slots=True)
