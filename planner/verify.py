@@ -233,11 +233,35 @@ def check_flight_volume(ctx: _Context, waypoints_m: np.ndarray) -> list[Failure]
             for i in np.flatnonzero(~g.in_flight_volume(waypoints_m))]
 
 
+def _unoccluded_owner(ctx: _Context, radius: np.ndarray) -> np.ndarray:
+    """(n,) per plane sample the most central image (``radius`` (k, n), inf out of
+    frame) whose ray to it is clear, -1 where none is: round by round, each open
+    sample's next most central image."""
+    k, n = radius.shape
+    owner = np.full(n, -1)
+    if k == 0:
+        return owner
+    order = np.argsort(radius, axis=0)
+    framed = np.isfinite(np.take_along_axis(radius, order, axis=0))
+    world = ctx.plane.to_world(ctx.samples.uv_m)
+    skip = C.occlusion_skip_m(ctx.config.planner.ransac_distance_m)
+    for rank in range(k):
+        todo = np.flatnonzero((owner < 0) & framed[rank])
+        if len(todo) == 0:
+            break
+        image = order[rank, todo]
+        blocked = rays_blocked(ctx.grid, ctx.positions_m[image], world[todo], skip,
+                               C.OcclusionSettings().point_radius_m)
+        owner[todo[~blocked]] = image[~blocked]
+    return owner
+
+
 def _central_views(ctx: _Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Without the planner's views: each image answers for the plane samples it sees most
-    centrally (the planner's cells, reconstructed from the images alone; parts of a frame
-    another image sees better may be hidden, coverage judges those). Returns the CSR
-    (ptr, members) of samples per image and where each optical axis meets the plane."""
+    centrally and unoccluded (the planner's cells, reconstructed from the images alone);
+    a sample no image in whose frame it lies can see goes to the most central one, whose
+    P5 then fails. Returns the CSR (ptr, members) of samples per image and where each
+    optical axis meets the plane."""
     cam, plane, samples = ctx.config.camera, ctx.plane, ctx.samples
     pos, yaw, k = ctx.positions_m, ctx.yaw_rad, len(ctx.positions_m)
     n = len(samples.uv_m)
@@ -250,7 +274,9 @@ def _central_views(ctx: _Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     radius = np.where(C.in_frame(pair, cam), radius, np.inf).reshape(k, -1)
     best = np.argmin(radius, axis=0) if k else np.zeros(0, dtype=np.int64)
     seen = np.isfinite(radius.min(axis=0)) if k else np.zeros(0, dtype=bool)
-    lists = [np.flatnonzero(seen & (best == j)) for j in range(k)]
+    owner = _unoccluded_owner(ctx, radius)
+    owner = np.where((owner < 0) & seen, best, owner)
+    lists = [np.flatnonzero(owner == j) for j in range(k)]
     ptr = np.concatenate([[0], np.cumsum([len(m) for m in lists])]).astype(np.int64)
     members = np.concatenate(lists) if lists else np.zeros(0, np.int64)
     # P2 about where the optical axis meets the plane (the image's own centre)

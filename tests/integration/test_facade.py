@@ -58,11 +58,9 @@ def test_facade_plan_check_and_dry_run(tmp_path: Path) -> None:
     findings = json.loads(check.stdout)["findings"]
     coverage = [f["message"] for f in findings if f["code"] == "coverage"]
     assert coverage and float(coverage[0].split("%")[0]) >= 99.5, coverage
-    # without the views, each image answers for the samples it sees most centrally, even
-    # where the railing hides them from it and another image sees them (a known limit,
-    # docs/planner.md): only such P5 findings may be errors
-    errors = [f["message"] for f in findings if f["severity"] == "error"]
-    assert all("P5 occlusion" in m for m in errors), errors
+    # without the views each image answers for the samples it sees most centrally and
+    # unoccluded: the railing, lamp post and cable hide nothing no other image sees
+    assert check.returncode == 0, [f["message"] for f in findings if f["severity"] == "error"]
     fly = _run("link.cli", str(out / "path.csv"), "--config", str(CONFIG), "--dry-run",
                "--log-dir", str(tmp_path / "log"), timeout_s=20)
     assert fly.returncode == 1
