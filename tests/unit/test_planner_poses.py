@@ -1,4 +1,5 @@
-"""Stage 3 on known scenes: margins of a clear wall; a pillar that must block a pose."""
+"""Stage 3 on known scenes: margins of a clear wall; a pillar that must block a pose; the
+re-cut rung around a pillar."""
 
 import numpy as np
 import pytest
@@ -6,8 +7,12 @@ import pytest
 from mission.cloud import read_cloud
 from mission.config import load_mission_config
 from planner import constraints as C
+from planner.cells import members_of
 from planner.grid import rays_blocked
+from planner.output import path_pitch_rad
 from planner.pipeline import plan_mission
+from planner.poses import RECUT, CandidateLattice
+from planner.verify import verify_plan
 from tests.scenes import wall_config, wall_scene
 
 
@@ -53,3 +58,33 @@ def test_pillar_blocks_the_square_on_pose(tmp_path):
         assert (plan.poses.poses.margins["P1"][mine] >= 0).all()
         moved = np.linalg.norm(plan.poses.poses.position_m[mine] - naive, axis=1).min()
         assert moved > 0.05 or fixed
+
+
+def test_recut_views_around_a_pillar_instead_of_rejecting(tmp_path):
+    """A floor-to-ceiling pillar 1.5 m in front of the wall hides a vertical strip of
+    every cell behind it from every pose: without the re-cut (and no split) those cells
+    are rejected for P5; re-cut, each keeps the part its best pose sees and the rest gets
+    its own view, and the verification on the actual images passes."""
+    scene = wall_scene(seed=5, pillar_xy_m=(2.0, 1.5))
+    config = load_mission_config(wall_config(tmp_path, scene))
+    points = read_cloud(config.cloud_path, config.cloud)
+    bare = plan_mission(points, config, CandidateLattice(split_depth=0, recut_depth=0))
+    assert {r.constraint for r in bare.poses.rejected} == {"P5"}
+    stuck = {r.cell for r in bare.poses.rejected}
+    plan = plan_mission(points, config, CandidateLattice(split_depth=0))
+    poses = plan.poses.poses
+    assert not plan.poses.rejected
+    assert {f.cell for f in plan.poses.fixes} == stuck
+    assert (plan.poses.rung[np.isin(poses.cell, list(stuck))] == RECUT).all()
+    assert (poses.margins["P5"] >= 0).all()
+    for cell in stuck:  # the cell's samples are all in some view of it
+        mine = np.flatnonzero(poses.cell == cell)
+        _, members = members_of(plan.samples, poses.view_centre_uv_m[mine],
+                                poses.view_half_m[mine])
+        assert set(plan.cells.samples_of(cell)) <= set(members)
+    fp = plan.path
+    idx = fp.pose[fp.capture]
+    ver = verify_plan(points, config, fp.waypoints_m, fp.capture, fp.yaw_rad,
+                      (poses.view_centre_uv_m[idx], poses.view_half_m[idx]),
+                      pitch_rad=path_pitch_rad(plan))
+    assert ver.passed, ver.failures[:3]
