@@ -24,7 +24,8 @@ def summary_table(document: dict) -> Table:
                   f"{sum(r['uncovered_area_m2'] for r in document['rejected']):.2f} m^2 "
                   "(table below)" if document["rejected"] else "none")
     if ver:
-        table.add_row("coverage", f"{ver['coverage']:.2%} (every point ray-tested)")
+        table.add_row("coverage", f"{ver['coverage']:.2%} +- {ver['coverage_error']:.2%} "
+                      f"({ver['tested_points']:,} plane points ray-tested, 99.9 % confidence)")
         table.add_row("verification", "passed" if ver["passed"] else
                       "FAILED: " + "; ".join(f["message"] for f in ver["failures"][:3]))
     if poses:
