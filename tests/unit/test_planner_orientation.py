@@ -1,6 +1,6 @@
-"""Any plane orientation: a painted ceiling 9 m up is planned with the camera pitched up;
-a level camera, or a gimbal that cannot look up far enough, is refused with one line
-naming the limit."""
+"""Any plane orientation: a painted ceiling 9 m up is planned with the camera pitched up,
+a floor mosaic looking down; a level camera, or a gimbal that cannot pitch far enough,
+is refused with one line naming the limit."""
 
 from __future__ import annotations
 
@@ -26,6 +26,32 @@ def _ceiling(folder: Path, camera: dict) -> Path:
     cloud = write_ply(folder / "ceiling.ply", points)
     return write_config(folder, cloud, (-0.2, 0.9, 8.9), (8.2, 7.1, 9.1), camera=camera,
                         planner={"start_m": [4.0, 4.0, 2.0], "clearance_m": 0.6})
+
+
+def _floor(folder: Path, camera: dict) -> Path:
+    """The wall scene turned so its wall is a floor mosaic z = 0 under a 9 m room:
+    (x, y, z) -> (x, z, y)."""
+    p = wall_scene(seed=3, depth_m=9.0).points
+    folder.mkdir(parents=True, exist_ok=True)
+    cloud = write_ply(folder / "floor.ply", np.column_stack([p[:, 0], p[:, 2], p[:, 1]]))
+    return write_config(folder, cloud, (-0.2, 0.9, -0.1), (8.2, 7.1, 0.1), camera=camera,
+                        planner={"start_m": [4.0, 4.0, 7.0], "clearance_m": 0.6})
+
+
+def test_floor_planned_looking_down(tmp_path: Path) -> None:
+    out = tmp_path / "plan"
+    assert main(["--config", str(_floor(tmp_path / "f", GIMBAL)), "--out", str(out)]) == 0
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["verification"]["passed"] and doc["verification"]["coverage"] >= 0.995
+    assert max(np.degrees(p["pitch_rad"]) for p in doc["poses"]) < -60
+
+
+def test_a_level_camera_cannot_face_the_floor(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "plan"
+    assert main(["--config", str(_floor(tmp_path / "f", {})), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "gimbal_pitch_min_deg' = 0 cannot face the plane" in err and "\n" not in err
+    assert "needs pitch -90 deg" in err and not out.exists()
 
 
 def test_ceiling_planned_looking_up(tmp_path: Path) -> None:
