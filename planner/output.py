@@ -92,7 +92,9 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
              "centre_uv_m": _list(cells.centre_uv_m[i]), "half_m": _list(cells.half_m[i]),
              "centre_m": _list(plane.to_world(cells.centre_uv_m[i:i + 1])[0]),
              "tile_uv_m": [_list(cells.tile_lo_m[i]), _list(cells.tile_hi_m[i])],
-             "inliers": int(cells.inliers[i])}
+             "inliers": int(cells.inliers[i]),
+             "ladder": sorted({RUNGS[int(r)] for r in plan.poses.rung[poses.cell == i]}),
+             "rejected": any(r.cell == i for r in plan.poses.rejected)}
             for i in range(len(cells))],
         "footprint_m": list(cells.footprint_m), "step_m": list(cells.step_m),
         "poses": [

@@ -45,17 +45,23 @@ def summary_table(document: dict) -> Table:
 
 
 def ladder_table(document: dict) -> Table | None:
-    """One row per cell the repair ladder touched: the rungs tried, the images placed by
-    each, and what still fails (constraint, best margin, uncovered area); None if none."""
+    """One row per cell the repair ladder touched (a fix tried, a tilted view, a
+    rejection): the rungs tried, the images placed by each, and what still fails
+    (constraint, best margin, uncovered area); None if none."""
     touched = sorted({f["cell"] for f in document["fixes"]}
-                     | {r["cell"] for r in document["rejected"]})
+                     | {r["cell"] for r in document["rejected"]}
+                     | {p["cell"] for p in document["poses"]
+                        if not p["ladder"].startswith("square-on")})
     if not touched:
         return None
+    poses = document["poses"]
     table = Table(title="repair ladder, per cell")
     for name in ("cell", "tried", "images placed", "still failing"):
         table.add_column(name, justify="right" if name == "cell" else "left")
     for cell in touched:
         tried = Counter(f["action"] for f in document["fixes"] if f["cell"] == cell)
+        if any(p["cell"] == cell and p["ladder"].startswith("tilt") for p in poses):
+            tried["tilt and move"] += 1
         placed = Counter(p["ladder"] for p in document["poses"] if p["cell"] == cell)
         failing = [f"{r['constraint']} best margin {r['margin']:.3g}, "
                    f"{r['uncovered_area_m2']:.2f} m^2" if r["margin"] is not None
