@@ -454,7 +454,8 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
         for k in ALL:
             out_margins[k].append(margins[k][cand] if k != "P5" or p5 is None else p5)
 
-    for _ in range(lattice.split_depth + lattice.recut_depth + 1):
+    rounds = lattice.split_depth + lattice.recut_depth + 1
+    for round_index in range(rounds):
         if len(targets.centre_uv) == 0:
             break
         chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins = _place(
@@ -476,7 +477,7 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
             splits, recuts = int(targets.splits[t]), int(targets.recuts[t])
             rungs = (RECUT, SPLIT) if camera.pitches else (SPLIT, RECUT)
             done = False
-            for rung in rungs:
+            for rung in rungs if round_index < rounds - 1 else ():
                 if rung == SPLIT and splits < lattice.split_depth:
                     sub_c, sub_h, sub_ptr, sub_mem = split_cell(
                         _as_cells(targets, t), 0, params.overlap_x, params.overlap_y, samples)
@@ -511,10 +512,6 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
                                          _outline(targets, t),
                                          _area_m2(targets, t, samples)))
         targets = nxt.targets()
-    for t in range(len(targets.centre_uv)):  # out of rounds: what is left stays uncovered
-        rejected.append(Rejected(int(targets.cell[t]), "P5", math.nan,
-                                 f"cell {int(targets.cell[t])}: no rounds left for it",
-                                 _outline(targets, t), _area_m2(targets, t, samples)))
     poses = Poses(np.concatenate(views_c), np.concatenate(views_h),
                   np.concatenate(views_cell).astype(int), np.concatenate(out_pos),
                   np.concatenate(out_yaw), np.concatenate(out_dist),
