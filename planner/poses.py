@@ -16,9 +16,12 @@ would not. The thesis's ``f = d - a`` adds meters to a cosine that varies by 0.0
 the allowed angles, so the angle never matters, and it ignores both robustness and the
 actual resolution.
 
-A cell without a feasible pose is split 2 x 2 (smaller views can be taken from
-closer, e.g. in front of a chandelier); what still fails is reported with the
-constraint that failed most, never dropped silently.
+With a gimbal (``camera.pitches``) each cell also gets tilted candidates, moved off its
+normal and pitched/turned back at it (``constraints.aim``); every margin is evaluated on
+the pitched view. A cell without a feasible pose climbs the repair ladder (``RUNGS``):
+its view re-cut around what hides part of it, or split 2 x 2 (smaller views can be taken
+from closer, e.g. in front of a chandelier); what still fails is reported with the
+constraint that failed most, its best margin, area and outline, never dropped silently.
 """
 
 from __future__ import annotations
