@@ -35,7 +35,8 @@ def test_level_camera_plans_the_demo_exactly_as_main_did(tmp_path: Path) -> None
     assert all(p["pitch_rad"] == 0.0 for p in got["poses"])
     assert got["fixes"] == want["fixes"] and got["rejected"] == want["rejected"]
     assert got["tour"]["order"] == want["tour_order"]
-    assert got["verification"]["coverage"] == pytest.approx(want["coverage"], abs=1e-12)
+    # the verification's own sample may change (i12: 30 k points), not the plan's images
+    assert got["verification"]["coverage"] == pytest.approx(want["coverage"], abs=1e-3)
 
 
 def test_pitched_projection_matches_a_rotated_camera() -> None:
