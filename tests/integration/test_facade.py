@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from mission.config import load_mission_config
 from mission.path import read_path_csv
@@ -67,3 +68,26 @@ def test_facade_plan_check_and_dry_run(tmp_path: Path) -> None:
     lines = fly.stderr.strip().splitlines()
     assert len(lines) == 1 and "cannot point a gimbal" in lines[0], fly.stderr
     assert not (tmp_path / "log" / "sim_state.jsonl").exists()
+
+
+def test_facade_under_a_low_flight_ceiling_looks_up_at_the_gable(tmp_path: Path) -> None:
+    """With the flight volume capped at 9 m (the gable's apex is at 12 m), the highest
+    cells are photographed from below, looking up, and coverage still holds."""
+    planner = yaml.safe_load((ROOT / "configs" / "planner_facade.yaml").read_text())
+    planner["flight_volume_max_m"][2] = 9.0
+    (tmp_path / "planner.yaml").write_text(yaml.safe_dump(planner))
+    mission = yaml.safe_load(CONFIG.read_text())
+    mission.update(camera=str(ROOT / "configs" / "camera_gimbal.yaml"),
+                   planner="planner.yaml", vehicle=str(ROOT / "configs" / "vehicle.yaml"))
+    mission["cloud"]["path"] = str(load_mission_config(CONFIG).cloud_path)
+    config = tmp_path / "facade.yaml"
+    config.write_text(yaml.safe_dump(mission))
+    out = tmp_path / "plan"
+    done = _run("planner.cli", "--config", str(config), "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["verification"]["passed"] and doc["verification"]["coverage"] >= 0.995
+    ground_z = -doc["plane"]["origin_m"][2]
+    top = [p for p in doc["poses"] if p["view_centre_uv_m"][1] - ground_z > 9.5]
+    assert top and all(p["pitch_rad"] > math.radians(10) for p in top)
+    assert max(p["position_m"][2] for p in doc["poses"]) <= 9.0
