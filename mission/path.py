@@ -4,12 +4,16 @@
 flight client reads. Positions are meters in the cloud's frame (z up); yaw is radians
 counter-clockwise from +x, the direction the camera looks; ``hold_s`` is the hover
 before the capture; ``capture`` is 1 where an image is taken, 0 on via-points. An
-optional seventh column ``tolerance_m`` (written by the planner from each capture's P7
-and clearance margins; an empty field or no column: the vehicle.yaml default) is how
-far the vehicle may be off the pose before the photograph no longer serves the plan.
+optional column ``tolerance_m`` (written by the planner from each capture's P7 and
+clearance margins; an empty field or no column: the vehicle.yaml default) is how far the
+vehicle may be off the pose before the photograph no longer serves the plan. An optional
+column ``pitch`` is the camera's pitch (rad, positive up, 0 horizontal); a file without it
+means 0 everywhere, and it is written only when some pitch is not 0, so a level-camera
+plan's file keeps its columns.
 
 The thesis's MRS format is headerless ``x,y,z,yaw`` sampled every ``dt``: a run of
-identical rows is a hover, and a hover of at least ``hold_s`` is a capture point.
+identical rows is a hover, and a hover of at least ``hold_s`` is a capture point. A
+fifth column, when the first line has one, is the camera pitch (rad).
 """
 
 from __future__ import annotations
@@ -18,14 +22,14 @@ import csv
 import io
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
 
 from mission.errors import InputError, one_line
 
 HEADER = ("x", "y", "z", "yaw", "hold_s", "capture")
-OPTIONAL_COLUMNS = ("tolerance_m",)
-"""Columns a path.csv may add after HEADER, in this order."""
+OPTIONAL = ("tolerance_m", "pitch")
+"""Columns a file may add after ``HEADER``, each at most once, in any order."""
 _MAX_TOLERANCE_M = 100.0
 _MAX_HOLD_S = 3600.0
 
@@ -40,7 +44,10 @@ class PathRow:
     yaw_rad: float
     hold_s: float
     capture: bool
+    _: KW_ONLY  # the optional columns by name only, so they cannot be swapped
     tolerance_m: float | None = None  # None: vehicle.yaml's capture_tolerance_m
+    pitch_rad: float = 0.0
+    """Camera pitch, positive up (0: level)."""
 
     @property
     def position_m(self) -> tuple[float, float, float]:
@@ -59,6 +66,11 @@ class MissionPath:
     def captures(self) -> tuple[int, ...]:
         """Row indices where an image is taken, in tour order."""
         return tuple(i for i, row in enumerate(self.rows) if row.capture)
+
+    @property
+    def pitched(self) -> tuple[int, ...]:
+        """Row indices whose camera pitch is not 0 (a gimbal must point the camera)."""
+        return tuple(i for i, row in enumerate(self.rows) if row.pitch_rad != 0.0)
 
 
 _SHOWN_CHARS = 40  # of a bad field in a message, so a message stays one short line
@@ -121,42 +133,61 @@ def _tolerance(text: str, where: str) -> float | None:
     return value
 
 
+def _parse_fields(fields: list[str], where: str, columns: tuple[str, ...]
+                  ) -> dict[str, float | None]:
+    """One data row as {column: value}; ``tolerance_m`` may be empty (None)."""
+    if len(fields) != len(columns):
+        _parse_row(fields, where, columns)  # the column-count message
+    return {column: (_tolerance(text, where) if column == "tolerance_m"
+                     else _number(text, where, column))
+            for text, column in zip(fields, columns, strict=True)}
+
+
 def parse_path_csv(text: str, source: str) -> MissionPath:
     """Parse ``path.csv`` text; errors name ``source``, the line and the column."""
     rows: list[PathRow] = []
-    header: tuple[str, ...] | None = None
+    header_seen = False
+    columns = HEADER
     try:
         lines = list(_lines(text))
     except InputError as error:
         raise InputError(f"{source}: {error}") from None
     for number, fields in lines:
         where = f"{source}: line {number}"
-        if header is None:
-            names = tuple(f.strip() for f in fields)
-            extra = names[len(HEADER):]
-            if names[:len(HEADER)] != HEADER or extra != OPTIONAL_COLUMNS[:len(extra)]:
-                raise InputError(f"{where}: expected the header {','.join(HEADER)}, got "
-                                 f"{one_line(','.join(names))[:80]}")
-            header = names
+        if not header_seen:
+            columns = _header(tuple(f.strip() for f in fields), where)
+            header_seen = True
             continue
-        tolerance = None
-        if len(header) > len(HEADER) and len(fields) == len(header):
-            tolerance = _tolerance(fields[len(HEADER)], where)
-            fields = fields[:len(HEADER)]
-        elif len(fields) != len(header):
-            _parse_row(fields, where, header)  # the column-count message
-        x, y, z, yaw, hold, capture = _parse_row(fields, where, HEADER)
+        values = _parse_fields(fields, where, columns)
+        x, y, z, yaw, hold, capture = (values[c] for c in HEADER)
+        tolerance = values.get("tolerance_m")
+        pitch = values.get("pitch", 0.0)
+        if abs(pitch) > math.pi / 2:
+            raise InputError(f"{where}, column 'pitch': {pitch:g} rad is outside "
+                             "[-pi/2, pi/2]")
         if hold < 0 or hold > _MAX_HOLD_S:
             raise InputError(f"{where}, column 'hold_s': {hold:g} is outside [0, "
                              f"{_MAX_HOLD_S:g}] s")
         if capture not in (0.0, 1.0):
             raise InputError(f"{where}, column 'capture': must be 0 or 1, got {capture:g}")
-        rows.append(PathRow(x, y, z, yaw, hold, capture == 1.0, tolerance))
-    if header is None:
+        rows.append(PathRow(x, y, z, yaw, hold, capture == 1.0, tolerance_m=tolerance,
+                            pitch_rad=pitch))
+    if not header_seen:
         raise InputError(f"{source}: empty file (expected the header {','.join(HEADER)})")
     if not rows:
         raise InputError(f"{source}: no rows after the header")
     return MissionPath(tuple(rows), source)
+
+
+def _header(names: tuple[str, ...], where: str) -> tuple[str, ...]:
+    """The file's columns: ``HEADER``, then optional ones, each known and at most once."""
+    extra = names[len(HEADER):]
+    if (names[:len(HEADER)] != HEADER or len(set(extra)) != len(extra)
+            or not set(extra) <= set(OPTIONAL)):
+        raise InputError(f"{where}: expected the header {','.join(HEADER)} (optionally "
+                         f"followed by {','.join(OPTIONAL)}), got "
+                         f"{one_line(','.join(names))[:80]}")
+    return names
 
 
 def read_path_csv(path: Path) -> MissionPath:
@@ -165,15 +196,20 @@ def read_path_csv(path: Path) -> MissionPath:
 
 
 def format_path_csv(mission: MissionPath) -> str:
-    """The text of ``path.csv`` (millimetre positions, microradian yaw); the
-    ``tolerance_m`` column only when some row has one."""
+    """The text of ``path.csv`` (millimetre positions, microradian yaw and pitch); the
+    ``tolerance_m`` column only when some row has one, ``pitch`` only when some row's
+    pitch is not 0."""
     tolerances = any(r.tolerance_m is not None for r in mission.rows)
-    out = [",".join(HEADER + (OPTIONAL_COLUMNS[:1] if tolerances else ()))]
+    pitched = bool(mission.pitched)
+    out = [",".join(HEADER + (("tolerance_m",) if tolerances else ())
+                    + (("pitch",) if pitched else ()))]
     for r in mission.rows:
         line = (f"{r.x_m:.4f},{r.y_m:.4f},{r.z_m:.4f},{r.yaw_rad:.6f},{r.hold_s:.3f},"
                 f"{int(r.capture)}")
         if tolerances:
             line += "," + ("" if r.tolerance_m is None else f"{r.tolerance_m:.4f}")
+        if pitched:
+            line += f",{r.pitch_rad:.6f}"
         out.append(line)
     return "\n".join(out) + "\n"
 
@@ -191,14 +227,19 @@ def parse_padded(text: str, source: str, dt_s: float, hold_s: float) -> MissionP
     """
     if not (dt_s > 0 and math.isfinite(dt_s)):
         raise InputError(f"{source}: dt must be a positive number of seconds, got {dt_s}")
-    columns = ("x", "y", "z", "yaw")
     samples: list[tuple[float, ...]] = []
     try:
         lines = list(_lines(text))
     except InputError as error:
         raise InputError(f"{source}: {error}") from None
+    columns = ("x", "y", "z", "yaw") + (("pitch",) if lines and len(lines[0][1]) == 5
+                                        else ())
     for number, fields in lines:
         samples.append(tuple(_parse_row(fields, f"{source}: line {number}", columns)))
+    for number, values in zip((n for n, _ in lines), samples, strict=True):
+        if len(values) == 5 and abs(values[4]) > math.pi / 2:
+            raise InputError(f"{source}: line {number}, column 'pitch': {values[4]:g} rad "
+                             "is outside [-pi/2, pi/2]")
     if not samples:
         raise InputError(f"{source}: no rows")
     rows: list[PathRow] = []
@@ -208,9 +249,11 @@ def parse_padded(text: str, source: str, dt_s: float, hold_s: float) -> MissionP
         while j + 1 < len(samples) and samples[j + 1] == samples[i]:
             j += 1
         held_s = (j - i) * dt_s
-        x, y, z, yaw = samples[i]
+        x, y, z, yaw = samples[i][:4]
+        pitch = samples[i][4] if len(samples[i]) == 5 else 0.0
         capture = j > i and held_s >= hold_s - 1e-9
-        rows.append(PathRow(x, y, z, yaw, held_s if capture else 0.0, capture))
+        rows.append(PathRow(x, y, z, yaw, held_s if capture else 0.0, capture,
+                            pitch_rad=pitch))
         i = j + 1
     return MissionPath(tuple(rows), source)
 

@@ -41,8 +41,13 @@ def _cloud_path(args: argparse.Namespace, config) -> Path:
     if args.cloud is not None:
         return args.cloud
     path = config.cloud_path
-    if config.cloud.demo_scene_seed is not None and not path.exists():
-        from scenes.church import SceneSpec, ensure_scene  # the demo scene only
+    if (config.cloud.demo_scene_seed is not None and not path.exists()
+            and config.cloud.demo_scene == "facade"):
+        from scenes.facade import FacadeSpec, ensure_facade  # the demo scenes only
+
+        ensure_facade(path.parent, FacadeSpec(seed=config.cloud.demo_scene_seed))
+    elif config.cloud.demo_scene_seed is not None and not path.exists():
+        from scenes.church import SceneSpec, ensure_scene
 
         ensure_scene(path.parent, SceneSpec(seed=config.cloud.demo_scene_seed))
     return path
@@ -59,7 +64,7 @@ def _main(argv: Sequence[str] | None) -> int:
         raise UserError(f"--dt must be positive, got {args.dt}")
     config = load_mission_config(args.config)
     from mission.checks import check_tolerances
-    from planner.output import mission_path, plan_document, write_plan
+    from planner.output import mission_path, path_pitch_rad, plan_document, write_plan
     from planner.pipeline import plan_mission
     from planner.report import print_summary
     from planner.tour import straight_line_path_m
@@ -75,7 +80,8 @@ def _main(argv: Sequence[str] | None) -> int:
     idx = fp.pose[fp.capture]
     verification = verify_plan(points, config, fp.waypoints_m, fp.capture, fp.yaw_rad,
                                (plan.poses.poses.view_centre_uv_m[idx],
-                                plan.poses.poses.view_half_m[idx]))
+                                plan.poses.poses.view_half_m[idx]),
+                               pitch_rad=path_pitch_rad(plan))
     straight = straight_line_path_m(plan)
     document = plan_document(plan, verification, cloud_path, straight)
     plot = None

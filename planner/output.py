@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from mission.path import MissionPath, PathRow, write_path_csv
-from mission.trajectory import format_padded, plan_timing, sample
+from mission.trajectory import format_padded, plan_timing, sample, sample_pitch
 from planner.constraints import NAMES, UNITS
 from planner.pipeline import Plan
+from planner.poses import RUNGS
 from planner.verify import Verification
 
 PATH_CSV = "path.csv"
@@ -41,17 +42,26 @@ def capture_tolerances_m(plan: Plan) -> np.ndarray:
     return np.minimum(margins["P7"], margins["P1"] + plan.grid.step_m)
 
 
+def path_pitch_rad(plan: Plan) -> np.ndarray:
+    """(w,) camera pitch per path row: each capture row its pose's, every other row 0."""
+    fp = plan.path
+    pitch = np.zeros(len(fp.waypoints_m))
+    pitch[fp.capture] = plan.poses.poses.pitch_rad[fp.pose[fp.capture]]
+    return pitch
+
+
 def mission_path(plan: Plan) -> MissionPath:
     """The flight path as path.csv rows: start, via-points, captures (with the hold and
-    the tolerance), back at the start."""
+    the tolerance and the pose's pitch), back at the start."""
     fp = plan.path
     hold = plan.config.vehicle.hold_s
     tolerance = capture_tolerances_m(plan)
     rows = tuple(PathRow(float(p[0]), float(p[1]), float(p[2]), float(y),
                          hold if c else 0.0, bool(c),
-                         _tolerance(tolerance, k) if c else None)
-                 for p, y, c, k in zip(fp.waypoints_m, fp.yaw_rad, fp.capture, fp.pose,
-                                       strict=True))
+                         tolerance_m=_tolerance(tolerance, k) if c else None,
+                         pitch_rad=float(t))
+                 for p, y, c, k, t in zip(fp.waypoints_m, fp.yaw_rad, fp.capture, fp.pose,
+                                          path_pitch_rad(plan), strict=True))
     return MissionPath(rows)
 
 
@@ -93,7 +103,8 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
             "start_m": list(cfg.planner.start_m),
             "flight_volume_m": {"min": _list(plan.flight_min_m), "max": _list(plan.flight_max_m)},
         },
-        "frame": "cloud frame, meters, z up; yaw rad CCW from +x (camera view direction)",
+        "frame": "cloud frame, meters, z up; yaw rad CCW from +x (camera view direction); "
+                 "pitch rad, positive up",
         "plane": {
             "origin_m": _list(plane.origin_m), "normal": _list(plane.normal),
             "u": _list(plane.u), "v": _list(plane.v), "rms_m": plane.rms_m,
@@ -104,19 +115,27 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
              "centre_uv_m": _list(cells.centre_uv_m[i]), "half_m": _list(cells.half_m[i]),
              "centre_m": _list(plane.to_world(cells.centre_uv_m[i:i + 1])[0]),
              "tile_uv_m": [_list(cells.tile_lo_m[i]), _list(cells.tile_hi_m[i])],
-             "inliers": int(cells.inliers[i])}
+             "inliers": int(cells.inliers[i]),
+             "ladder": sorted({RUNGS[int(r)] for r in plan.poses.rung[poses.cell == i]}),
+             "rejected": any(r.cell == i for r in plan.poses.rejected)}
             for i in range(len(cells))],
         "footprint_m": list(cells.footprint_m), "step_m": list(cells.step_m),
         "poses": [
             {"index": i, "cell": int(poses.cell[i]), "position_m": _list(poses.position_m[i]),
-             "yaw_rad": float(poses.yaw_rad[i]), "distance_m": float(poses.distance_m[i]),
+             "yaw_rad": float(poses.yaw_rad[i]), "pitch_rad": float(poses.pitch_rad[i]),
+             "distance_m": float(poses.distance_m[i]),
+             "ladder": RUNGS[int(plan.poses.rung[i])],
              "view_centre_uv_m": _list(poses.view_centre_uv_m[i]),
              "view_half_m": _list(poses.view_half_m[i]), "cost": float(poses.cost[i]),
              "margins": {k: _num(v[i]) for k, v in poses.margins.items()}}
             for i in range(len(poses))],
         "margin_units": {k: f"{NAMES[k]} ({UNITS[k]})" for k in NAMES},
         "rejected": [{"cell": r.cell, "constraint": r.constraint, "margin": _num(r.margin),
-                      "detail": r.detail} for r in plan.poses.rejected],
+                      "detail": r.detail, "uncovered_area_m2": round(r.area_m2, 4),
+                      "uncovered_polygon_uv_m": [list(c) for c in r.polygon_uv_m],
+                      "uncovered_polygon_m": _list(plane.to_world(np.array(r.polygon_uv_m)))
+                      if r.polygon_uv_m else []}
+                     for r in plan.poses.rejected],
         "fixes": [{"cell": f.cell, "action": f.action, "outcome": f.outcome}
                   for f in plan.poses.fixes],
         "candidates_evaluated": plan.poses.candidates,
@@ -160,7 +179,9 @@ def write_plan(out: Path, plan: Plan, document: dict, padded_dt_s: float | None,
         write_path_csv(tmp / PATH_CSV, path)
         (tmp / PLAN_JSON).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
         if padded_dt_s is not None:
-            text = format_padded(sample(path, plan.config.vehicle, padded_dt_s))
+            vehicle = plan.config.vehicle
+            text = format_padded(sample(path, vehicle, padded_dt_s),
+                                 sample_pitch(path, vehicle, padded_dt_s))
             (tmp / PADDED_TXT).write_text(text, encoding="utf-8")
         if plot is not None:
             plot(tmp / PLAN_PNG)

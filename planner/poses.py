@@ -16,25 +16,41 @@ would not. The thesis's ``f = d - a`` adds meters to a cosine that varies by 0.0
 the allowed angles, so the angle never matters, and it ignores both robustness and the
 actual resolution.
 
-A cell without a feasible pose is split 2 x 2 (smaller views can be taken from
-closer, e.g. in front of a chandelier); what still fails is reported with the
-constraint that failed most, never dropped silently.
+With a gimbal (``camera.pitches``) each cell also gets tilted candidates, moved off its
+normal and pitched/turned back at it (``constraints.aim``); every margin is evaluated on
+the pitched view. A cell without a feasible pose climbs the repair ladder (``RUNGS``):
+its view re-cut around what hides part of it, or split 2 x 2 (smaller views can be taken
+from closer, e.g. in front of a chandelier); what still fails is reported with the
+constraint that failed most, its best margin, area and outline, never dropped silently.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from mission.clearance import ClearanceIndex
 from mission.config import Camera, PlannerParams
 from planner import constraints as C
-from planner.cells import Cells, PlaneSamples, split_cell
-from planner.grid import Grid
+from planner.cells import Cells, PlaneSamples, members_of, split_cell
+from planner.grid import Grid, rays_blocked
 from planner.plane import Plane
 
+GIMBAL_SLACK_RAD = math.radians(1.0)
+"""A view needing a pitch beyond the gimbal's range by more than this names the limit."""
+SQUARE, TILT, RECUT, SPLIT = 0, 1, 2, 3
+RUNGS = ("square-on (moved within the slack, distance within [min, max])",
+         "tilt and move (gimbal)", "re-cut view", "split 2x2")
+"""The repair ladder, in the order it is tried: a cell's candidates square-on to it
+first (shifted along the plane within the slack a larger image leaves, at distances from
+the needed one to max_distance_m), then the gimbal's tilted ones; then, for a cell that
+something hides from every pose, its view re-cut (the best pose keeps the largest part
+of the rectangle it sees whole, the rest becomes a view of its own, so the images still
+hold every sample and overlap as verified on their actual footprints); then the split.
+A level camera splits before it re-cuts, so its plans stay exactly what they were
+before the ladder had this rung (re-cutting only what splitting left)."""
 CHEAP = ("P1", "P2", "P3", "P4", "P7")
 ALL = ("P1", "P2", "P3", "P4", "P5", "P7")
 
@@ -51,6 +67,15 @@ class CandidateLattice:
     """P5 is tested on at most this many best candidates per cell."""
     split_depth: int = 1
     """How many times a failing cell is split 2 x 2."""
+    tilts: int = 3
+    """With a gimbal: view angles per direction, evenly up to max_view_angle (the camera
+    moved off the cell's normal and pitched/turned back at its centre)."""
+    tilt_directions: int = 8
+    """With a gimbal: directions in the plane the camera is moved toward (from +u, CCW)."""
+    tilt_share: float = 0.97
+    """The largest tilt is this share of max_view_angle (a margin left for P2)."""
+    recut_depth: int = 2
+    """How many times a cell's view may be re-cut around what hides part of it."""
     feasible_tolerance: float = 1e-9
     """Margins above minus this count as met (rounding at the boundary)."""
 
@@ -61,7 +86,8 @@ class Poses:
 
     view_centre_uv_m (k, 2), view_half_m (k, 2): the rectangle each image must hold;
     cell (k,) the decomposition cell it belongs to; position_m (k, 3); yaw_rad (k,);
-    distance_m (k,) to the plane; cost (k,); margins: constraint -> (k,).
+    distance_m (k,) to the plane; cost (k,); margins: constraint -> (k,); pitch_rad
+    (k,) the camera's pitch (0 for a level camera).
     """
 
     view_centre_uv_m: np.ndarray
@@ -72,6 +98,7 @@ class Poses:
     distance_m: np.ndarray
     cost: np.ndarray
     margins: dict[str, np.ndarray]
+    pitch_rad: np.ndarray
 
     def __len__(self) -> int:
         return len(self.position_m)
@@ -85,6 +112,10 @@ class Rejected:
     constraint: str
     margin: float
     detail: str
+    polygon_uv_m: tuple[tuple[float, float], ...] = ()
+    """The part left without a view: its rectangle's corners on the plane (u, v)."""
+    area_m2: float = 0.0
+    """The object's area inside it."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,6 +136,8 @@ class PoseResult:
     rejected: tuple[Rejected, ...]
     fixes: tuple[Fix, ...]
     candidates: int
+    rung: np.ndarray
+    """(k,) per pose, the rung of the repair ladder that placed it (``RUNGS``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,6 +147,48 @@ class _Targets:
     ptr: np.ndarray
     members: np.ndarray
     cell: np.ndarray
+    origin: np.ndarray
+    """(t,) the rung a target came from (SQUARE: an original cell, RECUT, SPLIT)."""
+    splits: np.ndarray
+    recuts: np.ndarray
+
+
+@dataclass
+class _Next:
+    """The targets the fixes of one round hand to the next."""
+
+    centre: list = field(default_factory=list)
+    half: list = field(default_factory=list)
+    ptr: list = field(default_factory=lambda: [0])
+    members: list = field(default_factory=list)
+    cell: list = field(default_factory=list)
+    origin: list = field(default_factory=list)
+    splits: list = field(default_factory=list)
+    recuts: list = field(default_factory=list)
+
+    def add(self, centre: np.ndarray, half: np.ndarray, members: np.ndarray, cell: int,
+            origin: int, splits: int, recuts: int) -> None:
+        """Queue one target."""
+        self.centre.append(centre)
+        self.half.append(half)
+        self.members.append(members)
+        self.ptr.append(self.ptr[-1] + len(members))
+        self.cell.append(cell)
+        self.origin.append(origin)
+        self.splits.append(splits)
+        self.recuts.append(recuts)
+
+    def targets(self) -> _Targets:
+        """As arrays."""
+        return _Targets(np.array(self.centre).reshape(-1, 2),
+                        np.array(self.half).reshape(-1, 2),
+                        np.array(self.ptr, dtype=np.int64),
+                        (np.concatenate(self.members) if self.members
+                         else np.zeros(0, dtype=np.int64)),
+                        np.array(self.cell, dtype=np.int64),
+                        np.array(self.origin, dtype=np.int64),
+                        np.array(self.splits, dtype=np.int64),
+                        np.array(self.recuts, dtype=np.int64))
 
 
 def cell_corners(plane: Plane, centre_uv: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -140,8 +215,10 @@ def sample_bounds(samples: PlaneSamples, ptr: np.ndarray, members: np.ndarray,
 
 
 def _candidates(plane: Plane, targets: _Targets, camera: Camera, params: PlannerParams,
-                lattice: CandidateLattice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions (m, 3), owning target (m,) and distance (m,) of all candidates."""
+                lattice: CandidateLattice
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Positions (m, 3), owning target (m,), distance (m,) and "tilted" (m,) bool (a
+    gimbal's candidate off the cell's normal) of all candidates."""
     th, tv = math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)
     need = np.maximum(targets.half[:, 0] / th, targets.half[:, 1] / tv)
     lo = np.maximum(params.min_distance_m, need * (1 + 1e-6))
@@ -159,8 +236,39 @@ def _candidates(plane: Plane, targets: _Targets, camera: Camera, params: Planner
     owner = np.broadcast_to(np.arange(len(d))[:, None, None, None], shape).ravel()
     uv = targets.centre_uv[owner] + np.column_stack([du.ravel(), dv.ravel()])
     position = plane.to_world(uv, dd.ravel())
+    dist = dd.ravel()
+    square = len(position)
+    if camera.pitches and lattice.tilts > 0:
+        position, owner, dist = _tilted(plane, targets, d, params, lattice, position, owner,
+                                        dist)
+    tilted = np.arange(len(position)) >= square
     valid = lo[owner] <= params.max_distance_m
-    return position[valid], owner[valid], dd.ravel()[valid]
+    return position[valid], owner[valid], dist[valid], tilted[valid]
+
+
+def _tilted(plane: Plane, targets: _Targets, d: np.ndarray, params: PlannerParams,
+            lattice: CandidateLattice, position: np.ndarray, owner: np.ndarray,
+            dist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Add the gimbal's candidates: at each range ``d`` (t, nd) from the cell's centre,
+    moved off its normal by a view angle toward each in-plane direction (from above a
+    low cell looking down, from beside a canopy looking past it), appended after the
+    square-on ones."""
+    theta = (params.max_view_angle_rad * lattice.tilt_share
+             * np.arange(1, lattice.tilts + 1) / lattice.tilts)
+    phi = 2 * math.pi * np.arange(lattice.tilt_directions) / lattice.tilt_directions
+    t, nd = d.shape
+    shape = (t, nd, len(theta), len(phi))
+    rng = np.broadcast_to(d[:, :, None, None], shape)
+    th = np.broadcast_to(theta[None, None, :, None], shape)
+    ph = np.broadcast_to(phi[None, None, None, :], shape)
+    tilt_owner = np.broadcast_to(np.arange(t)[:, None, None, None], shape).ravel()
+    along = (rng * np.sin(th)).ravel()
+    uv = targets.centre_uv[tilt_owner] + np.column_stack([along * np.cos(ph.ravel()),
+                                                          along * np.sin(ph.ravel())])
+    normal_m = (rng * np.cos(th)).ravel()
+    tilted = plane.to_world(uv, normal_m)
+    return (np.vstack([position, tilted]), np.concatenate([owner, tilt_owner]),
+            np.concatenate([dist, normal_m]))
 
 
 def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
@@ -168,24 +276,27 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
            tolerance_m: float, lattice: CandidateLattice):
     """Choose per target; returns (chosen (t,) int or -1, cand data, margins, failures)."""
     n_t = len(targets.centre_uv)
-    pos, owner, dist = _candidates(plane, targets, camera, params, lattice)
+    pos, owner, dist, tilted = _candidates(plane, targets, camera, params, lattice)
     g = plane.to_world(targets.centre_uv)
-    yaw = C.yaw_facing(pos, g[owner])
+    yaw, pitch, wanted = C.aim(pos, g[owner], plane, camera)
+    # a level camera's P2 is the thesis's view angle alone (the plan stays today's)
+    given = pitch if camera.pitches else None
     m = len(pos)
     margins = {k: np.full(m, np.nan) for k in ALL}
     # one path sampling step more than epsilon: the paths leaving the pose must keep it
     # at every sample (see ``grid.segments_clear``)
     margins["P1"] = C.p1_clearance_margin(index, grid, pos, params.clearance_m + grid.step_m)
     margins["P2"] = C.p2_view_angle_margin(pos, g[owner], plane.normal,
-                                           params.max_view_angle_rad)
+                                           params.max_view_angle_rad, yaw, given)
     margins["P7"] = C.p7_cell_margin(pos, yaw, cell_corners(plane, targets.centre_uv,
                                                             targets.half)[owner],
-                                     plane.normal, camera)
+                                     plane.normal, camera, given)
     bc, bh = sample_bounds(samples, targets.ptr, targets.members, targets.centre_uv,
                            targets.half)
     corners = cell_corners(plane, bc, bh)[owner].reshape(-1, 3)
     pair = np.repeat(np.arange(m), 4)
-    proj = C.project(pos[pair], yaw[pair], corners, plane.normal)
+    proj = C.project(pos[pair], yaw[pair], corners, plane.normal,
+                     None if given is None else given[pair])
     margins["P3"] = C.p3_resolution_margin(proj, pair, m, camera, params.max_gsd_m)
     margins["P4"] = C.p4_focus_margin(proj, pair, m, camera)
     tol = -lattice.feasible_tolerance
@@ -195,8 +306,9 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
     metric = np.minimum(margins["P1"], margins["P7"])
     cost = (gsd_worst / params.max_gsd_m + angle / params.max_view_angle_rad
             + 1.0 - np.clip(metric / tolerance_m, 0.0, 1.0))
-    # candidates of each target, cheapest first (infeasible ones last and never tried)
-    order = np.lexsort((cost, ~cheap_ok, owner))
+    # candidates of each target, the repair ladder's rungs in order (square-on, then
+    # tilted), cheapest first within a rung (infeasible ones last and never tried)
+    order = np.lexsort((cost, tilted, ~cheap_ok, owner))
     start = np.searchsorted(owner[order], np.arange(n_t + 1))
     feasible_count = np.bincount(owner[cheap_ok], minlength=n_t)
     tries = np.minimum(feasible_count, lattice.occlusion_tries)
@@ -223,13 +335,29 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
         chosen[first_target] = cand[ok[first]]
         rank += width
         width *= 2
-    return chosen, pos, owner, dist, yaw, cost, margins
+    return chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins
 
 
 def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
     """The concatenated index ranges first[i] .. first[i] + count[i] - 1."""
     start = np.repeat(first - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
     return start + np.arange(int(count.sum()))
+
+
+def _gimbal_note(mine: np.ndarray, wanted: np.ndarray, camera: Camera) -> str:
+    """Which gimbal limit stopped most of a cell's candidates from facing it (or "")."""
+    if not mine.any():
+        return ""
+    above = float(np.mean(wanted[mine] > camera.gimbal_pitch_max_rad + GIMBAL_SLACK_RAD))
+    below = float(np.mean(wanted[mine] < camera.gimbal_pitch_min_rad - GIMBAL_SLACK_RAD))
+    if max(above, below) < 0.5:
+        return ""
+    key, limit, need = (("gimbal_pitch_max_deg", camera.gimbal_pitch_max_rad,
+                         np.median(wanted[mine])) if above >= below else
+                        ("gimbal_pitch_min_deg", camera.gimbal_pitch_min_rad,
+                         np.median(wanted[mine])))
+    return (f"; the view needs pitch {math.degrees(need):.0f} deg, beyond {key} = "
+            f"{math.degrees(limit):g}")
 
 
 def _failure(t: int, owner: np.ndarray, margins: dict[str, np.ndarray],
@@ -258,71 +386,172 @@ def _failure(t: int, owner: np.ndarray, margins: dict[str, np.ndarray],
     return worst, best, detail
 
 
+def _recut(targets: _Targets, t: int, cand: int, pos: np.ndarray, samples: PlaneSamples,
+           world_samples: np.ndarray, grid: Grid, params: PlannerParams
+           ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]]:
+    """Re-cut target ``t``'s rectangle around what hides part of it from pose ``cand``:
+    a part on one side of every hidden sample (cut along u or v just before the nearest
+    one) stays with the pose, the rest gets a view of its own. Returns the possible cuts,
+    the one keeping most samples first: (kept centre, kept half, rest centre, rest half,
+    kept count, hidden count); none when nothing is hidden or no side keeps a sample."""
+    mem = targets.members[targets.ptr[t]:targets.ptr[t + 1]]
+    blocked = rays_blocked(grid, np.repeat(pos[cand][None], len(mem), 0), world_samples[mem],
+                           C.occlusion_skip_m(params.ransac_distance_m),
+                           C.OcclusionSettings().point_radius_m)
+    if not blocked.any() or blocked.all():
+        return []
+    uv = samples.uv_m[mem]
+    hidden = uv[blocked]
+    lo = targets.centre_uv[t] - targets.half[t]
+    hi = targets.centre_uv[t] + targets.half[t]
+    gap = samples.pixel_m * 1e-3  # the cut lies just before the hidden sample
+    cuts = []
+    for axis in (0, 1):
+        for keep_low in (True, False):
+            k_lo, k_hi = lo.copy(), hi.copy()
+            if keep_low:
+                k_hi[axis] = hidden[:, axis].min() - gap
+            else:
+                k_lo[axis] = hidden[:, axis].max() + gap
+            inside = ((uv >= k_lo) & (uv <= k_hi)).all(axis=1)
+            if k_hi[axis] <= k_lo[axis] or not inside.any():
+                continue
+            rest = uv[~inside]
+            r_lo = np.maximum(rest.min(axis=0) - samples.pixel_m / 2, lo)
+            r_hi = np.minimum(rest.max(axis=0) + samples.pixel_m / 2, hi)
+            cuts.append(((k_lo + k_hi) / 2, (k_hi - k_lo) / 2, (r_lo + r_hi) / 2,
+                         (r_hi - r_lo) / 2, int(inside.sum()), int(blocked.sum())))
+    return sorted(cuts, key=lambda cut: -cut[4])
+
+
 def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
                  index: ClearanceIndex, camera: Camera, params: PlannerParams,
                  position_tolerance_m: float,
                  lattice: CandidateLattice = CandidateLattice()) -> PoseResult:
-    """Pick the cheapest feasible pose for every cell; split and report the rest."""
+    """Pick the cheapest feasible pose for every cell; climb the repair ladder
+    (``RUNGS``) for the rest and report what still fails."""
+    n = len(cells)
+    zeros = np.zeros(n, dtype=np.int64)
     targets = _Targets(cells.centre_uv_m, cells.half_m, cells.ptr, cells.members,
-                       np.arange(len(cells)))
+                       np.arange(n), np.full(n, SQUARE), zeros, zeros)
     views_c, views_h, views_cell = [], [], []
-    out_pos, out_yaw, out_dist, out_cost = [], [], [], []
+    out_pos, out_yaw, out_dist, out_cost, out_pitch, out_rung = [], [], [], [], [], []
     out_margins: dict[str, list] = {k: [] for k in ALL}
     rejected: list[Rejected] = []
     fixes: list[Fix] = []
     total = 0
-    for depth in range(lattice.split_depth + 1):
+    world_samples = plane.to_world(samples.uv_m)
+
+    def accept(cand: np.ndarray, centre: np.ndarray, half: np.ndarray, cell: np.ndarray,
+               rung: np.ndarray, place: tuple, p5: np.ndarray | None = None) -> None:
+        pos, dist, yaw, pitch, cost, margins = place
+        views_c.append(centre)
+        views_h.append(half)
+        views_cell.append(cell)
+        out_pos.append(pos[cand])
+        out_yaw.append(yaw[cand])
+        out_dist.append(dist[cand])
+        out_cost.append(cost[cand])
+        out_pitch.append(pitch[cand])
+        out_rung.append(rung)
+        for k in ALL:
+            out_margins[k].append(margins[k][cand] if k != "P5" or p5 is None else p5)
+
+    rounds = lattice.split_depth + lattice.recut_depth + 1
+    for round_index in range(rounds):
         if len(targets.centre_uv) == 0:
             break
-        chosen, pos, owner, dist, yaw, cost, margins = _place(
+        chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins = _place(
             plane, targets, samples, grid, index, camera, params, position_tolerance_m,
             lattice)
+        place = (pos, dist, yaw, pitch, cost, margins)
         total += len(pos)
         ok = chosen >= 0
         c = chosen[ok]
-        views_c.append(targets.centre_uv[ok])
-        views_h.append(targets.half[ok])
-        views_cell.append(targets.cell[ok])
-        out_pos.append(pos[c])
-        out_yaw.append(yaw[c])
-        out_dist.append(dist[c])
-        out_cost.append(cost[c])
-        for k in ALL:
-            out_margins[k].append(margins[k][c])
-        failed = np.flatnonzero(~ok)
-        next_c, next_h, next_ptr, next_mem, next_cell = [], [], [0], [], []
-        for t in failed:
+        origin = targets.origin[ok]
+        accept(c, targets.centre_uv[ok], targets.half[ok], targets.cell[ok],
+               np.where(origin == SQUARE, np.where(tilted[c], TILT, SQUARE), origin), place)
+        nxt = _Next()
+        for t in np.flatnonzero(~ok):
             cell = int(targets.cell[t])
             constraint, margin, detail = _failure(t, owner, margins, lattice)
-            if depth < lattice.split_depth:
-                sub_c, sub_h, sub_ptr, sub_mem = split_cell(
-                    _as_cells(targets, t), 0, params.overlap_x, params.overlap_y, samples)
-                fixes.append(Fix(cell, "split 2x2", f"{len(sub_c)} sub-views with points "
-                                 f"after: {detail}"))
-                for j in range(len(sub_c)):
-                    next_c.append(sub_c[j])
-                    next_h.append(sub_h[j])
-                    mem = sub_mem[sub_ptr[j]:sub_ptr[j + 1]]
-                    next_mem.append(mem)
-                    next_ptr.append(next_ptr[-1] + len(mem))
-                    next_cell.append(cell)
-            else:
+            if constraint in ("P2", "P7"):  # geometry: say if a gimbal limit is why
+                detail += _gimbal_note(owner == t, wanted, camera)
+            splits, recuts = int(targets.splits[t]), int(targets.recuts[t])
+            rungs = (RECUT, SPLIT) if camera.pitches else (SPLIT, RECUT)
+            done = False
+            for rung in rungs if round_index < rounds - 1 else ():
+                if rung == SPLIT and splits < lattice.split_depth:
+                    sub_c, sub_h, sub_ptr, sub_mem = split_cell(
+                        _as_cells(targets, t), 0, params.overlap_x, params.overlap_y, samples)
+                    fixes.append(Fix(cell, "split 2x2", f"{len(sub_c)} sub-views with "
+                                     f"points after: {detail}"))
+                    for j in range(len(sub_c)):
+                        nxt.add(sub_c[j], sub_h[j], sub_mem[sub_ptr[j]:sub_ptr[j + 1]], cell,
+                                SPLIT, splits + 1, recuts)
+                    done = True
+                elif rung == RECUT and constraint == "P5" and recuts < lattice.recut_depth:
+                    tested = np.flatnonzero((owner == t) & ~np.isnan(margins["P5"]))
+                    cand = int(tested[np.argmax(margins["P5"][tested])])
+                    cut = _first_cut(_recut(targets, t, cand, pos, samples, world_samples,
+                                            grid, params), plane, pos[cand], yaw[cand],
+                                     pitch[cand] if camera.pitches else None, params)
+                    if cut is None:
+                        continue
+                    k_c, k_h, r_c, r_h, kept, hidden = cut
+                    accept(np.array([cand]), k_c[None], k_h[None], np.array([cell]),
+                           np.array([RECUT]), place, np.zeros(1))
+                    r_ptr, r_mem = members_of(samples, r_c[None], r_h[None])
+                    nxt.add(r_c, r_h, r_mem, cell, RECUT, splits, recuts + 1)
+                    fixes.append(Fix(cell, "re-cut view", f"the best pose keeps {kept} "
+                                     f"samples it sees whole; {len(r_mem)} go to a new view "
+                                     f"({hidden} were hidden) after: {detail}"))
+                    done = True
+                if done:
+                    break
+            if not done:
                 rejected.append(Rejected(cell, constraint, margin,
-                                         f"cell {cell}: {constraint} {detail}"))
-        targets = _Targets(np.array(next_c).reshape(-1, 2), np.array(next_h).reshape(-1, 2),
-                           np.array(next_ptr, dtype=np.int64),
-                           (np.concatenate(next_mem) if next_mem
-                            else np.zeros(0, dtype=np.int64)),
-                           np.array(next_cell, dtype=np.int64))
+                                         f"cell {cell}: {constraint} {detail}",
+                                         _outline(targets, t),
+                                         _area_m2(targets, t, samples)))
+        targets = nxt.targets()
     poses = Poses(np.concatenate(views_c), np.concatenate(views_h),
                   np.concatenate(views_cell).astype(int), np.concatenate(out_pos),
                   np.concatenate(out_yaw), np.concatenate(out_dist),
                   np.concatenate(out_cost), {k: np.concatenate(v) for k, v in
-                                             out_margins.items()})
+                                             out_margins.items()},
+                  np.concatenate(out_pitch))
     for fix_index, fix in enumerate(fixes):
         placed = int((poses.cell == fix.cell).sum())
         fixes[fix_index] = Fix(fix.cell, fix.action, f"{fix.outcome}; {placed} placed")
-    return PoseResult(poses, tuple(rejected), tuple(fixes), total)
+    return PoseResult(poses, tuple(rejected), tuple(fixes), total,
+                      np.concatenate(out_rung).astype(int))
+
+
+def _first_cut(cuts: list, plane: Plane, position_m: np.ndarray, yaw_rad: float,
+               pitch_rad: float | None, params: PlannerParams):
+    """The first cut whose kept view the pose still sees within the view angle (P2 is
+    taken at a view's centre, and the kept part's centre moved), or None."""
+    for cut in cuts:
+        p2 = C.p2_view_angle_margin(position_m[None], plane.to_world(cut[0][None]),
+                                    plane.normal, params.max_view_angle_rad,
+                                    np.array([yaw_rad]),
+                                    None if pitch_rad is None else np.array([pitch_rad]))
+        if p2[0] >= 0:
+            return cut
+    return None
+
+
+def _outline(targets: _Targets, t: int) -> tuple[tuple[float, float], ...]:
+    """The (u, v) corners (m) of target ``t``'s rectangle, counter-clockwise."""
+    c, h = targets.centre_uv[t], targets.half[t]
+    return tuple((float(c[0] + sx * h[0]), float(c[1] + sy * h[1]))
+                 for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1)))
+
+
+def _area_m2(targets: _Targets, t: int, samples: PlaneSamples) -> float:
+    """The object's area inside target ``t`` (its raster pixels holding points, m^2)."""
+    return float((targets.ptr[t + 1] - targets.ptr[t]) * samples.pixel_m ** 2)
 
 
 def _as_cells(targets: _Targets, t: int) -> Cells:
