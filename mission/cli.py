@@ -33,6 +33,7 @@ from mission.config import (
     load_vehicle_or_mission_config,
 )
 from mission.errors import EXIT_OK, EXIT_REFUSED, InputError, run_cli
+from mission.georef import georef_of
 from mission.path import MissionPath, read_any
 
 PROG = "check-mission"
@@ -162,7 +163,10 @@ def run_checks(args: argparse.Namespace) -> list[Finding]:
     if args.cloud is not None:
         from mission.cloud import read_cloud  # open3d loads only when a cloud is given
 
-        points = read_cloud(args.cloud, _cloud_source(args.cloud, args.up_axis, mission))
+        source = _cloud_source(args.cloud, args.up_axis, mission)
+        own = mission is not None and source is mission.cloud
+        georef = georef_of(mission.georef, f"{mission.source}: georef") if own else None
+        points = read_cloud(args.cloud, source, georef)
     findings = check_mission(path, vehicle, planner=planner, cloud_points=points)
     if box is not None and mission is not None:
         findings = sort_findings(findings + _coverage_findings(path, mission, points, box))

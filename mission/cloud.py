@@ -3,7 +3,9 @@
 PLY, PCD, XYZ, XYZN, XYZRGB and PTS go through open3d; LAS/LAZ through ``laspy`` when
 it is installed. Non-finite points are dropped. The config's 4x4 ``transform`` (or,
 without one, its ``up_axis``) is applied before anything else, so every later stage and
-every output is in that z-up "cloud frame".
+every output is in that z-up "cloud frame". With a georeference in a CRS
+(``mission.georef``), the transform brings the file to that CRS and the points are then
+converted to the local ENU frame at its ``crs_origin``.
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from mission.config import CloudSource
-from mission.errors import InputError
+from mission.errors import ConfigError, InputError
+from mission.georef import Georef
 
 OPEN3D_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 LAS_SUFFIXES = (".las", ".laz")
@@ -74,10 +77,11 @@ def _read_las(path: Path) -> np.ndarray:
     return np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)])
 
 
-def read_cloud(path: Path, source: CloudSource) -> np.ndarray:
+def read_cloud(path: Path, source: CloudSource, georef: Georef | None = None) -> np.ndarray:
     """The cloud at ``path`` as (n, 3) float64 meters in the z-up cloud frame.
 
-    Missing, unreadable, unsupported or empty files are an ``InputError`` naming the file.
+    Missing, unreadable, unsupported or empty files are an ``InputError`` naming the file;
+    so is a cloud that does not fit the CRS of ``georef``.
     """
     path = Path(path)
     if not path.exists():
@@ -102,4 +106,10 @@ def read_cloud(path: Path, source: CloudSource) -> np.ndarray:
     points = points[np.isfinite(points).all(axis=1)]
     if len(points) == 0:
         raise InputError(f"{path}: no points (empty or unreadable cloud)")
+    if georef is not None and georef.crs is not None:
+        if source.up_axis != "+z" and source.transform is None:
+            raise ConfigError(f"{path}: a cloud in {georef.crs} is z-up by definition; "
+                              "drop 'up_axis' (or give a 'transform' into the CRS)")
+        in_crs = apply_transform(points, source_transform(source))
+        return np.ascontiguousarray(georef.crs_to_cloud(in_crs, str(path)))
     return np.ascontiguousarray(apply_transform(points, source_transform(source)))

@@ -256,6 +256,57 @@ class CloudSource:
         "int", lo=0, optional=True, doc="generate the demo scene here if the file is absent"))
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Georeference:
+    """Where the cloud is on the Earth: its CRS, or an explicit origin (docs/frames.md).
+
+    Give ``crs`` (an EPSG code such as ``EPSG:32633`` or ``EPSG:4978``; pyproj does the
+    maths) with ``crs_origin``, or ``origin_lat_deg``/``origin_lon_deg``/``origin_alt_m``
+    with ``x_bearing_deg``. Either way the planner works in a local metric z-up frame.
+    """
+
+    crs: str | None = text("the cloud file's coordinate reference system (EPSG:NNNN, a "
+                           "projected or geocentric CRS in metres)", optional=True,
+                           default=None)
+    crs_origin: Vec3 | None = vec3("the point, in the CRS's own coordinates (m), that becomes "
+                                   "the local ENU frame's (0, 0, 0)", optional=True,
+                                   default=None)
+    origin_lat_deg: float | None = num("WGS-84 latitude of the cloud frame's (0, 0, 0)",
+                                       lo=-90, hi=90, optional=True, default=None)
+    origin_lon_deg: float | None = num("WGS-84 longitude of the cloud frame's (0, 0, 0)",
+                                       lo=-180, hi=180, optional=True, default=None)
+    origin_alt_m: float | None = num("altitude of the cloud frame's (0, 0, 0), in "
+                                     "altitude_datum", lo=-500, hi=9000, optional=True,
+                                     default=None)
+    x_bearing_rad: float | None = num("compass bearing of the cloud's +x axis, clockwise "
+                                      "from true north (90: +x is east)", lo=-2 * math.pi,
+                                      hi=2 * math.pi, yaml_key="x_bearing_deg",
+                                      optional=True, default=None)
+    altitude_datum: str = choice("what altitudes are measured from: mean sea level (amsl) "
+                                 "or the WGS-84 ellipsoid", ("amsl", "ellipsoid"),
+                                 default="amsl")
+
+
+def _finish_georef(g: Georeference, source: str) -> Georeference:
+    explicit = (g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m, g.x_bearing_rad)
+    if g.crs is not None:
+        if any(v is not None for v in explicit):
+            raise ConfigError(f"{source}: give either 'crs' (with 'crs_origin') or the "
+                              "explicit origin keys, not both")
+        if g.crs_origin is None:
+            raise ConfigError(f"{source}: missing key 'crs_origin' (the CRS point that "
+                              "becomes the local frame's origin)")
+        return g
+    if g.crs_origin is not None:
+        raise ConfigError(f"{source}: 'crs_origin' needs 'crs'")
+    names = ("origin_lat_deg", "origin_lon_deg", "origin_alt_m", "x_bearing_deg")
+    for name, value in zip(names, explicit, strict=True):
+        if value is None:
+            raise ConfigError(f"{source}: missing key '{name}' (or give 'crs' and "
+                              "'crs_origin')")
+    return g
+
+
 @dataclass(frozen=True, slots=True)
 class MissionConfig:
     """A whole mission: camera, requirements, vehicle, cloud and area of interest."""
@@ -267,6 +318,7 @@ class MissionConfig:
     box: OrientedBox
     source: Path
     cloud_path: Path
+    georef: Georeference | None = None
 
 
 # --------------------------------------------------------------------------- loading
@@ -403,21 +455,22 @@ def load_vehicle(path: Path) -> VehicleConfig:
 
 
 _MISSION_KEYS = ("camera", "planner", "vehicle", "cloud", "box")
+_OPTIONAL_MISSION_KEYS = ("georef",)
 
 
 def load_mission_config(path: Path) -> MissionConfig:
     """Read a mission file such as ``configs/demo.yaml`` and the files it names.
 
     ``camera``, ``planner`` and ``vehicle`` are paths relative to the mission file;
-    ``cloud`` and ``box`` are inline mappings.
+    ``cloud``, ``box`` and the optional ``georef`` are inline mappings.
     """
     path = Path(path)
     data = _read_yaml(path)
     source = str(path)
     for key in data:
-        if key not in _MISSION_KEYS:
+        if key not in _MISSION_KEYS + _OPTIONAL_MISSION_KEYS:
             raise ConfigError(f"{source}: unknown key {str(key)!r} (known: "
-                              f"{', '.join(_MISSION_KEYS)})")
+                              f"{', '.join(_MISSION_KEYS + _OPTIONAL_MISSION_KEYS)})")
     for key in _MISSION_KEYS:
         if key not in data:
             raise ConfigError(f"{source}: missing key '{key}'")
@@ -432,6 +485,10 @@ def load_mission_config(path: Path) -> MissionConfig:
     if not all(a < b for a, b in zip(box.min_m, box.max_m, strict=True)):
         raise ConfigError(f"{source}: box: min_m must be below max_m on every axis (the box "
                           "is empty)")
+    georef = None
+    if data.get("georef") is not None:
+        georef = _finish_georef(build(Georeference, data["georef"], f"{source}: georef"),
+                                f"{source}: georef")
     return MissionConfig(
         camera=load_camera(parts["camera"]),
         planner=load_planner_params(parts["planner"]),
@@ -440,6 +497,7 @@ def load_mission_config(path: Path) -> MissionConfig:
         box=box,
         source=path,
         cloud_path=(path.parent / cloud.path),
+        georef=georef,
     )
 
 

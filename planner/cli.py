@@ -10,6 +10,7 @@ from pathlib import Path
 from mission.cloud import read_cloud
 from mission.config import load_mission_config
 from mission.errors import EXIT_OK, EXIT_REFUSED, InputError, UserError, run_cli
+from mission.georef import georef_of
 
 PROG = "plan-mission"
 EXAMPLE = """example:
@@ -66,7 +67,8 @@ def _main(argv: Sequence[str] | None) -> int:
     from planner.verify import verify_plan
 
     cloud_path = _cloud_path(args, config)
-    points = read_cloud(cloud_path, config.cloud)
+    georef = georef_of(config.georef, f"{config.source}: georef")
+    points = read_cloud(cloud_path, config.cloud, georef)
     try:
         plan = plan_mission(points, config)
     except InputError as error:
@@ -77,7 +79,7 @@ def _main(argv: Sequence[str] | None) -> int:
                                (plan.poses.poses.view_centre_uv_m[idx],
                                 plan.poses.poses.view_half_m[idx]))
     straight = straight_line_path_m(plan)
-    document = plan_document(plan, verification, cloud_path, straight)
+    document = plan_document(plan, verification, cloud_path, straight, georef)
     plot = None
     if args.plot:
         def plot(png: Path) -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mission.georef import Georef
 from mission.path import MissionPath, PathRow, write_path_csv
 from mission.trajectory import format_padded, plan_timing, sample
 from planner.constraints import NAMES, UNITS
@@ -50,8 +51,9 @@ def _list(a: np.ndarray, digits: int = 6) -> list:
 
 
 def plan_document(plan: Plan, verification: Verification | None, cloud_path: Path,
-                  straight_tour_m: float | None) -> dict:
-    """The content of plan.json: inputs, plane, cells, poses, rejections, tour, times."""
+                  straight_tour_m: float | None, georef: Georef | None = None) -> dict:
+    """The content of plan.json: inputs, plane, cells, poses, rejections, tour, times;
+    with a georeference, also every path row in WGS-84."""
     cfg = plan.config
     poses = plan.poses.poses
     plane = plan.plane
@@ -106,6 +108,12 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
                  "flight_time_s": timing.duration_s},
         "times_s": plan.times_s,
     }
+    if georef is not None:
+        lla = georef.to_wgs84(plan.path.waypoints_m)
+        doc["georef"] = {**georef.describe(),
+                         "path_wgs84": [[round(float(a), 9), round(float(b), 9),
+                                         round(float(c), 4)] for a, b, c in lla],
+                         "path_wgs84_columns": ["lat_deg", "lon_deg", "alt_m"]}
     if verification is not None:
         doc["verification"] = {
             "passed": verification.passed, "failures": list(verification.failures),
