@@ -33,6 +33,7 @@ from mission.config import (
     load_vehicle_or_mission_config,
 )
 from mission.errors import EXIT_OK, EXIT_REFUSED, InputError, run_cli
+from mission.export import MISSION_FILE_SUFFIXES, read_mission_file, require_georef
 from mission.georef import georef_of
 from mission.path import MissionPath, read_any
 
@@ -48,6 +49,7 @@ example:
   check-mission out/plan/path.csv --config configs/demo.yaml --cloud out/scene/church.ply \\
       --box 7.8 -0.45 2.3 16.2 -0.15 11.7 0
   check-mission thesis_path.txt --config configs/vehicle.yaml --dt 0.2 --json
+  check-mission out/plan/mission.plan --config configs/demo.yaml
 """
 
 
@@ -58,8 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Pre-flight validation of a mission path: rows, yaw, segments, "
                     "altitude, geofence, flight time against the battery, captures and, "
                     "with a cloud, clearance (and coverage with --box).")
-    parser.add_argument("path", type=Path, help="path.csv (x,y,z,yaw,hold_s,capture), or "
-                        "the headerless padded x,y,z,yaw format with --dt")
+    parser.add_argument("path", type=Path, help="path.csv (x,y,z,yaw,hold_s,capture), "
+                        "the headerless padded x,y,z,yaw format with --dt, or a mission "
+                        "file (.plan, .waypoints; needs a mission config with a georef)")
     parser.add_argument("--config", type=Path, default=None,
                         help="vehicle.yaml, or a mission file such as configs/demo.yaml "
                         "(adds the planner's start, flight volume and clearance_m); "
@@ -157,7 +160,15 @@ def run_checks(args: argparse.Namespace) -> list[Finding]:
     if args.dt is not None and not (args.dt > 0 and math.isfinite(args.dt)):
         raise InputError(f"--dt must be a positive number of seconds, got {args.dt:g}")
     box = _parse_box(args.box) if args.box is not None else None
-    path = read_any(args.path, args.dt, vehicle.hold_s)
+    if args.path.suffix.lower() in MISSION_FILE_SUFFIXES:
+        if mission is None:
+            raise InputError(f"{args.path}: a mission file needs --config naming a mission "
+                             "file with a georef section (docs/frames.md)")
+        georef = require_georef(georef_of(mission.georef, f"{mission.source}: georef"),
+                                str(mission.source), f"reading {args.path.name}")
+        path = read_mission_file(args.path, georef)
+    else:
+        path = read_any(args.path, args.dt, vehicle.hold_s)
     planner: PlannerParams | None = mission.planner if mission is not None else None
     points = None
     if args.cloud is not None:

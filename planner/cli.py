@@ -10,12 +10,15 @@ from pathlib import Path
 from mission.cloud import read_cloud
 from mission.config import load_mission_config
 from mission.errors import EXIT_OK, EXIT_REFUSED, InputError, UserError, run_cli
+from mission.export import EXPORTS, export_text, require_georef
 from mission.georef import georef_of
+from mission.items import AUTOPILOTS
 
 PROG = "plan-mission"
 EXAMPLE = """example:
   plan-mission --config configs/demo.yaml --out out/plan --plot
-  plan-mission --config configs/demo.yaml --format padded --dt 0.2"""
+  plan-mission --config configs/demo.yaml --format padded --dt 0.2
+  plan-mission --config configs/demo.yaml --export plan --export geojson --autopilot px4"""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,6 +38,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--format", choices=("csv", "padded"), default="csv",
                         help="padded: also write path_padded.txt (x,y,z,yaw every --dt)")
     parser.add_argument("--dt", type=float, default=0.2, help="padded sample period (s)")
+    parser.add_argument("--export", action="append", choices=tuple(EXPORTS), default=[],
+                        metavar="FORMAT", help="also write the mission as FORMAT: plan "
+                        "(QGroundControl), waypoints (QGC WPL 110), geojson; repeatable; "
+                        "needs the mission file's georef")
+    parser.add_argument("--autopilot", choices=AUTOPILOTS, default="px4",
+                        help="whose mission items the exports hold (default px4)")
     return parser
 
 
@@ -59,7 +68,7 @@ def _main(argv: Sequence[str] | None) -> int:
     if not args.dt > 0:
         raise UserError(f"--dt must be positive, got {args.dt}")
     config = load_mission_config(args.config)
-    from planner.output import plan_document, write_plan
+    from planner.output import mission_path, plan_document, write_plan
     from planner.pipeline import plan_mission
     from planner.plot import plot_plan
     from planner.report import print_summary
@@ -68,6 +77,8 @@ def _main(argv: Sequence[str] | None) -> int:
 
     cloud_path = _cloud_path(args, config)
     georef = georef_of(config.georef, f"{config.source}: georef")
+    if args.export:
+        require_georef(georef, str(config.source), f"--export {args.export[0]}")
     points = read_cloud(cloud_path, config.cloud, georef)
     try:
         plan = plan_mission(points, config)
@@ -84,8 +95,12 @@ def _main(argv: Sequence[str] | None) -> int:
     if args.plot:
         def plot(png: Path) -> None:
             plot_plan(plan, points, png, verification.footprints_uv_m)
+    fence = (plan.flight_min_m, plan.flight_max_m)
+    extra = {f"mission{EXPORTS[fmt]}": export_text(fmt, mission_path(plan), config.vehicle,
+                                                   georef, args.autopilot, fence)
+             for fmt in args.export}
     written = write_plan(args.out, plan, document, args.dt if args.format == "padded" else
-                         None, plot)
+                         None, plot, extra)
     print_summary(document)
     print("wrote " + ", ".join(str(p) for p in written))
     if not verification.passed:

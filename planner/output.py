@@ -131,8 +131,11 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
 
 
 def write_plan(out: Path, plan: Plan, document: dict, padded_dt_s: float | None,
-               plot: Callable[[Path], None] | None) -> list[Path]:
-    """Write the files into ``out`` atomically (temp dir + rename); returns their paths."""
+               plot: Callable[[Path], None] | None,
+               extra: dict[str, str] | None = None) -> list[Path]:
+    """Write the files into ``out`` atomically (temp dir + rename); returns their paths.
+
+    ``extra`` maps more file names to their text (the exports)."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp.", dir=out.parent))
@@ -145,6 +148,8 @@ def write_plan(out: Path, plan: Plan, document: dict, padded_dt_s: float | None,
             (tmp / PADDED_TXT).write_text(text, encoding="utf-8")
         if plot is not None:
             plot(tmp / PLAN_PNG)
+        for name, text in (extra or {}).items():
+            (tmp / name).write_text(text, encoding="utf-8")
         written = sorted(p.name for p in tmp.iterdir())
         tmp.chmod(0o755)
         old = None

@@ -14,7 +14,7 @@ from tests.scenes import CONFIGS, SHARED_DATA, wall_config, wall_scene, write_co
 def demo_plan(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo") / "plan"
     rc = main(["--config", str(CONFIGS / "demo.yaml"), "--out", str(out), "--plot",
-               "--format", "padded", "--dt", "0.2"])
+               "--format", "padded", "--dt", "0.2", "--export", "plan", "--export", "geojson"])
     return rc, out
 
 
@@ -22,7 +22,8 @@ def test_demo_end_to_end(demo_plan):
     rc, out = demo_plan
     assert rc == 0
     assert {p.name for p in out.iterdir()} == {"path.csv", "plan.json", "plan.png",
-                                               "path_padded.txt"}
+                                               "path_padded.txt", "mission.plan",
+                                               "mission.geojson"}
     doc = json.loads((out / "plan.json").read_text())
     ver = doc["verification"]
     assert ver["passed"] and ver["coverage"] >= 0.995
@@ -36,6 +37,11 @@ def test_demo_end_to_end(demo_plan):
     assert last.position_m == pytest.approx(first.position_m)
     assert sum(r.capture for r in path.rows) == len(doc["poses"])
     assert all(r.hold_s == 1.0 for r in path.rows if r.capture)
+    # georeferenced outputs: every row in WGS-84, the .plan with the flight volume as fence
+    assert len(doc["georef"]["path_wgs84"]) == len(path.rows)
+    qgc = json.loads((out / "mission.plan").read_text())
+    assert len(qgc["geoFence"]["polygons"][0]["polygon"]) == 4
+    assert sum(i["command"] == 2000 for i in qgc["mission"]["items"]) == len(path.captures)
     padded = (out / "path_padded.txt").read_text().splitlines()
     assert len(padded) > len(path.rows) and len(padded[0].split(",")) == 4
     assert sum(doc["times_s"][k] for k in ("poses", "tour", "paths")) < 2.0

@@ -1,0 +1,257 @@
+"""A path as MAVLink mission items in WGS-84, and back: what .plan, .waypoints and upload share.
+
+The items are the ones each autopilot's mission engine executes (docs/flying.md,
+"Mission items"):
+
+- **PX4**: ``NAV_TAKEOFF`` to the start, then per row ``NAV_WAYPOINT`` (param1 hold s,
+  param2 acceptance radius m, param4 yaw as a compass bearing), and after a capture row
+  ``IMAGE_START_CAPTURE`` (one image). PX4 runs a DO item once the waypoint before it is
+  reached and its hold has elapsed, so the image is taken at the pose, after the hold.
+- **ArduPilot Copter**: it ignores NAV_WAYPOINT's yaw, so every waypoint is followed by
+  ``CONDITION_YAW`` (absolute bearing). ArduPilot starts the DO/condition items after a
+  NAV item as soon as that NAV item *starts* (AP_Mission::advance_current_nav_cmd), so a
+  camera item right after the waypoint would fire on the way. A capture row therefore
+  becomes waypoint (hold) + CONDITION_YAW, then the same waypoint again (hold 0) +
+  CONDITION_YAW + ``DO_DIGICAM_CONTROL`` (shoot): the second waypoint starts when the hold
+  is over, and the camera waits for the yaw condition to be met.
+
+Both end with ``NAV_LAND`` at the last row when the vehicle config says ``land``.
+Altitudes are relative to home (``GLOBAL_RELATIVE_ALT``), home being the take-off point
+(``mission.frames.Alignment.for_path``). The command and frame numbers are MAVLink's
+(common.xml), which these file formats store.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from mission.config import VehicleConfig
+from mission.errors import InputError
+from mission.frames import Alignment
+from mission.georef import Georef
+from mission.path import MissionPath, PathRow
+
+AUTOPILOTS = ("px4", "ardupilot")
+
+
+class Command(IntEnum):
+    """The MAV_CMD numbers used here."""
+
+    NAV_WAYPOINT = 16
+    NAV_RETURN_TO_LAUNCH = 20
+    NAV_LAND = 21
+    NAV_TAKEOFF = 22
+    CONDITION_YAW = 115
+    DO_DIGICAM_CONTROL = 203
+    IMAGE_START_CAPTURE = 2000
+
+
+class Frame(IntEnum):
+    """The MAV_FRAME numbers used here."""
+
+    GLOBAL = 0  # altitude above mean sea level (or the georef's datum)
+    MISSION = 2  # no coordinates (DO items)
+    GLOBAL_RELATIVE_ALT = 3  # altitude above home
+
+
+NAV_COMMANDS = frozenset({Command.NAV_WAYPOINT, Command.NAV_TAKEOFF, Command.NAV_LAND,
+                          Command.NAV_RETURN_TO_LAUNCH})
+CAMERA_COMMANDS = frozenset({Command.IMAGE_START_CAPTURE, Command.DO_DIGICAM_CONTROL})
+# A waypoint this close to the previous row is the same pose (ArduPilot's capture pair).
+SAME_POSE_M = 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItem:
+    """One mission item: params 1-7 as in MAV_CMD (5-7 are lat_deg, lon_deg, alt_m for
+    NAV items); NaN where a param is unset."""
+
+    command: int
+    frame: int
+    params: tuple[float, float, float, float, float, float, float]
+    autocontinue: bool = True
+
+    @property
+    def lla(self) -> tuple[float, float, float]:
+        """``(lat_deg, lon_deg, alt_m)`` of a NAV item."""
+        return (self.params[4], self.params[5], self.params[6])
+
+
+@dataclass(frozen=True, slots=True)
+class MissionPlan:
+    """A whole mission in WGS-84: home (the take-off point), items, and the geofence."""
+
+    home_lla: tuple[float, float, float]
+    items: tuple[MissionItem, ...]
+    autopilot: str
+    altitude_datum: str = "amsl"
+    fence_latlon: tuple[tuple[float, float], ...] = ()
+    cruise_speed_m_s: float = 1.0
+
+
+def _bearing_deg(georef: Georef, yaw_rad: float) -> float:
+    return float(math.degrees(georef.bearing_rad(yaw_rad))) % 360.0
+
+
+def _waypoint(lla: np.ndarray, rel_alt_m: float, hold_s: float, radius_m: float,
+              yaw_deg: float) -> MissionItem:
+    return MissionItem(Command.NAV_WAYPOINT, Frame.GLOBAL_RELATIVE_ALT,
+                       (hold_s, radius_m, 0.0, yaw_deg, float(lla[0]), float(lla[1]),
+                        rel_alt_m))
+
+
+def _yaw_item(yaw_deg: float, rate_deg_s: float) -> MissionItem:
+    # param3 0: the shortest way; param4 0: an absolute bearing.
+    return MissionItem(Command.CONDITION_YAW, Frame.MISSION,
+                       (yaw_deg, rate_deg_s, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+
+def _camera_item(autopilot: str, image_index: int) -> MissionItem:
+    if autopilot == "px4":
+        # param1 0: all cameras; param2 0 s interval; param3 1 image; param4 sequence number.
+        return MissionItem(Command.IMAGE_START_CAPTURE, Frame.MISSION,
+                           (0.0, 0.0, 1.0, float(image_index + 1), math.nan, math.nan,
+                            math.nan))
+    # params 1-4 session/zoom/focus unchanged (0); param5 1: shoot; param6 command id.
+    return MissionItem(Command.DO_DIGICAM_CONTROL, Frame.MISSION,
+                       (0.0, 0.0, 0.0, 0.0, 1.0, float(image_index + 1), 0.0))
+
+
+def build_mission(path: MissionPath, vehicle: VehicleConfig, georef: Georef, autopilot: str,
+                  fence_m: tuple[np.ndarray, np.ndarray] | None = None) -> MissionPlan:
+    """The mission items that fly ``path`` (cloud frame) on ``autopilot``.
+
+    ``fence_m`` is the flight volume's (min, max) corners in the cloud frame; the fence is
+    its horizontal rectangle grown by ``vehicle.geofence_margin_m``.
+    """
+    if autopilot not in AUTOPILOTS:
+        raise ValueError(f"unknown autopilot {autopilot!r}")
+    rows = path.rows
+    home_m = Alignment.for_path(rows[0].position_m, vehicle.takeoff_height_m, vehicle.origin_m,
+                                vehicle.heading_rad).origin_m
+    lla = georef.to_wgs84(np.array([home_m] + [r.position_m for r in rows]))
+    home, lla = lla[0], lla[1:]
+    rel = lla[:, 2] - home[2]
+    radius = vehicle.settle_position_m
+    rate_deg_s = math.degrees(vehicle.max_yaw_rate_rad_s)
+    px4 = autopilot == "px4"
+    first_yaw = _bearing_deg(georef, rows[0].yaw_rad)
+    items = [MissionItem(Command.NAV_TAKEOFF, Frame.GLOBAL_RELATIVE_ALT,
+                         (0.0, 0.0, 0.0, first_yaw if px4 else math.nan, float(lla[0, 0]),
+                          float(lla[0, 1]), float(rel[0])))]
+    if not px4:
+        items.append(_yaw_item(first_yaw, rate_deg_s))
+    images = 0
+    for i, row in enumerate(rows):
+        yaw = _bearing_deg(georef, row.yaw_rad)
+        if i > 0:
+            items.append(_waypoint(lla[i], float(rel[i]), row.hold_s, radius,
+                                   yaw if px4 else math.nan))
+            if not px4:
+                items.append(_yaw_item(yaw, rate_deg_s))
+        if row.capture:
+            if not px4:
+                items += [_waypoint(lla[i], float(rel[i]), 0.0, radius, math.nan),
+                          _yaw_item(yaw, rate_deg_s)]
+            items.append(_camera_item(autopilot, images))
+            images += 1
+    if vehicle.end_action == "land":
+        items.append(MissionItem(Command.NAV_LAND, Frame.GLOBAL_RELATIVE_ALT,
+                                 (0.0, 0.0, 0.0, math.nan, float(lla[-1, 0]),
+                                  float(lla[-1, 1]), 0.0)))
+    fence: tuple[tuple[float, float], ...] = ()
+    if fence_m is not None:
+        lo = np.asarray(fence_m[0], dtype=float) - vehicle.geofence_margin_m
+        hi = np.asarray(fence_m[1], dtype=float) + vehicle.geofence_margin_m
+        corners = np.array([[lo[0], lo[1], home_m[2]], [hi[0], lo[1], home_m[2]],
+                            [hi[0], hi[1], home_m[2]], [lo[0], hi[1], home_m[2]]])
+        fence = tuple((float(a), float(b)) for a, b, _ in georef.to_wgs84(corners))
+    return MissionPlan(home_lla=(float(home[0]), float(home[1]), float(home[2])),
+                       items=tuple(items), autopilot=autopilot,
+                       altitude_datum=georef.altitude_datum, fence_latlon=fence,
+                       cruise_speed_m_s=vehicle.max_speed_h_m_s)
+
+
+# --------------------------------------------------------------------------- and back
+
+_NAMES = {16: "NAV_WAYPOINT", 20: "NAV_RETURN_TO_LAUNCH", 21: "NAV_LAND", 22: "NAV_TAKEOFF",
+          115: "CONDITION_YAW", 203: "DO_DIGICAM_CONTROL", 2000: "IMAGE_START_CAPTURE",
+          19: "NAV_LOITER_TIME", 177: "DO_JUMP", 178: "DO_CHANGE_SPEED", 195: "DO_SET_ROI_LOCATION",
+          201: "DO_SET_ROI", 205: "DO_MOUNT_CONTROL", 206: "DO_SET_CAM_TRIGG_DIST",
+          214: "DO_SET_CAM_TRIGG_INTERVAL", 1000: "DO_GIMBAL_MANAGER_PITCHYAW"}
+
+
+def command_name(command: int) -> str:
+    """``178 (DO_CHANGE_SPEED)`` for messages."""
+    name = _NAMES.get(int(command))
+    return f"{command} ({name})" if name else str(command)
+
+
+def _unsupported(source: str, where: str, why: str) -> InputError:
+    supported = ", ".join(command_name(c) for c in sorted(NAV_COMMANDS | CAMERA_COMMANDS
+                                                           | {Command.CONDITION_YAW}))
+    return InputError(f"{source}: {where}: {why} (supported: {supported})")
+
+
+def mission_path(plan: MissionPlan, georef: Georef, source: str,
+                 labels: tuple[str, ...] | None = None) -> MissionPath:
+    """The path (cloud frame) that ``plan``'s items fly; the inverse of ``build_mission``.
+
+    Items outside the supported set, or used in ways a path cannot say (interval
+    capture, relative yaw, a camera before any waypoint), are an ``InputError`` naming
+    ``source`` and the item (``labels[i]``, default ``item i + 1``).
+    """
+    rows: list[list] = []  # [x, y, z, yaw, hold, capture]
+    home_alt = plan.home_lla[2]
+    for i, item in enumerate(plan.items):
+        where = labels[i] if labels is not None else f"item {i + 1}"
+        command, p = int(item.command), item.params
+        if command in (Command.NAV_LAND, Command.NAV_RETURN_TO_LAUNCH):
+            continue
+        if command in (Command.NAV_WAYPOINT, Command.NAV_TAKEOFF):
+            if item.frame == Frame.GLOBAL_RELATIVE_ALT:
+                alt = home_alt + p[6]
+            elif item.frame == Frame.GLOBAL:
+                alt = p[6]
+            else:
+                raise _unsupported(source, where, f"command {command_name(command)} in frame "
+                                   f"{item.frame} (only 0, absolute, and 3, relative to home)")
+            if not all(math.isfinite(v) for v in (p[4], p[5], alt)):
+                raise InputError(f"{source}: {where}: {command_name(command)} has no position")
+            xyz = georef.from_wgs84(np.array([[p[4], p[5], alt]]))[0]
+            yaw = (float(georef.yaw_from_bearing(math.radians(p[3])))
+                   if math.isfinite(p[3]) else None)
+            hold = p[0] if command == Command.NAV_WAYPOINT and math.isfinite(p[0]) else 0.0
+            if (rows and command == Command.NAV_WAYPOINT and hold == 0.0 and not rows[-1][3]
+                    and np.linalg.norm(xyz - rows[-1][0]) < SAME_POSE_M):
+                continue  # the same pose again (ArduPilot's capture pair)
+            if yaw is None:
+                yaw = rows[-1][1] if rows else 0.0
+            rows.append([xyz, yaw, hold, False])
+        elif command == Command.CONDITION_YAW:
+            if p[3] != 0:
+                raise _unsupported(source, where, "CONDITION_YAW relative to the current yaw")
+            if not rows:
+                raise InputError(f"{source}: {where}: CONDITION_YAW before any waypoint")
+            rows[-1][1] = float(georef.yaw_from_bearing(math.radians(p[0])))
+        elif command in CAMERA_COMMANDS:
+            if command == Command.IMAGE_START_CAPTURE and p[2] != 1:
+                raise _unsupported(source, where, f"IMAGE_START_CAPTURE of {p[2]:g} images "
+                                   "(a path takes one image per pose)")
+            if command == Command.DO_DIGICAM_CONTROL and p[4] != 1:
+                raise _unsupported(source, where, "DO_DIGICAM_CONTROL without shoot (param5 1)")
+            if not rows:
+                raise InputError(f"{source}: {where}: a camera item before any waypoint")
+            rows[-1][3] = True
+        else:
+            raise _unsupported(source, where, f"command {command_name(command)} is not "
+                               "supported")
+    if not rows:
+        raise InputError(f"{source}: no waypoints")
+    return MissionPath(tuple(PathRow(float(xyz[0]), float(xyz[1]), float(xyz[2]), float(yaw),
+                                     float(hold), bool(capture))
+                             for xyz, yaw, hold, capture in rows), source)
