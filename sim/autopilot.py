@@ -115,6 +115,8 @@ class Autopilot(ABC):
         self.rtl_phase = ""
         self.battery_charge = 1.0
         self._estimate_was_ok = False
+        # The mission engine (sim.mission) says whether a mission is stored.
+        self.has_mission: Callable[[], bool] = lambda: False
 
     # ----- shared state ------------------------------------------------------------------
     def estimate_ok(self) -> bool:
@@ -280,7 +282,7 @@ class Autopilot(ABC):
                 if self.touchdown_at_s is None:
                     self.touchdown_at_s = now_s
                     self._event("touchdown")
-                    if self.behaviour in ("land", "rtl", "track", "hold"):
+                    if self.behaviour in ("land", "rtl", "track", "hold", "mission"):
                         self.behaviour = "idle"
                         v.set_target(None)
                 if now_s - self.touchdown_at_s >= self._disarm_after_landing_s():
@@ -399,6 +401,27 @@ class Autopilot(ABC):
     def _refused_result(self) -> int:
         ...
 
+    # ----- the mission engine's handles (sim.mission) ---------------------------------------
+    mission_mode = "MISSION"
+
+    def start_mission(self) -> bool:
+        """MAV_CMD_MISSION_START: the mission mode, flown once armed."""
+        if not self.estimate_ok():
+            return False
+        self._set_mode(self.mission_mode)
+        self.failsafe_hold_since_s = None
+        if self.armed:
+            self.behaviour = "mission"
+        return True
+
+    def mission_land(self) -> None:
+        """A NAV_LAND item: land where it is."""
+        self._land()
+
+    def mission_rtl(self) -> None:
+        """A NAV_RETURN_TO_LAUNCH item."""
+        self._rtl()
+
     @abstractmethod
     def position_target(self, frame: int, type_mask: int, x: float, y: float, z: float,
                         yaw: float) -> bool:
@@ -498,6 +521,8 @@ class Px4Autopilot(Autopilot):
     def _after_arm(self) -> None:
         if self.mode == "TAKEOFF":
             self._takeoff(self._takeoff_height_m(math.nan))
+        elif self.mode == "MISSION":
+            self.behaviour = "mission"
         elif self.mode == "OFFBOARD":
             self._track_setpoint()
 
@@ -510,7 +535,7 @@ class Px4Autopilot(Autopilot):
             return "no manual control input"
         if self.mode == "OFFBOARD" and not self.offboard_signal_ok():
             return "no offboard signal"
-        if self.mode == "MISSION":
+        if self.mode == "MISSION" and not self.has_mission():
             return "no mission"
         return ""
 
@@ -533,6 +558,11 @@ class Px4Autopilot(Autopilot):
             self._set_mode(mode)
             return R_ACCEPTED
         label = mode.capitalize()
+        if mode == "MISSION" and self.has_mission() and self.estimate_ok():
+            self.failsafe_hold_since_s = None
+            self._set_mode("MISSION")
+            self.behaviour = "mission"
+            return R_ACCEPTED
         if mode in PX4_MANUAL or mode == "MISSION" or mode == "READY":
             self.say(SEV_CRITICAL, f"Switching to {label} is currently not possible")
             return R_TEMP
@@ -599,6 +629,8 @@ class ArduPilotAutopilot(Autopilot):
         self.mode = "STABILIZE"
         self._gcs_failsafe_done = False
 
+    mission_mode = "AUTO"
+
     def custom_mode(self) -> int:
         return AP_MODE_IDS[self.mode]
 
@@ -634,6 +666,9 @@ class ArduPilotAutopilot(Autopilot):
         enabled = int(self.params.get("FS_GCS_ENABLE"))
         if not enabled or self.last_gcs_s is None or not self.in_air():
             return
+        continue_auto = int(self.params.get("FS_OPTIONS")) & 2
+        if self.mode == "AUTO" and continue_auto:
+            return  # FS_OPTIONS bit 1: a mission goes on without the ground station
         silent_s = now_s - self.last_gcs_s
         if silent_s < self.timing.loss_timeout_s(self.params.get("FS_GCS_TIMEOUT")):
             self._gcs_failsafe_done = False
@@ -676,7 +711,7 @@ class ArduPilotAutopilot(Autopilot):
         if mode in AP_NEEDS_POSITION and not self.estimate_ok():
             self.say(SEV_WARNING, f"Mode change to {mode} failed: requires position")
             return R_FAILED
-        if mode == "AUTO" and self.armed:
+        if mode == "AUTO" and self.armed and not self.has_mission():
             self.say(SEV_WARNING, "Mode change to AUTO failed: no mission")
             return R_FAILED
         if mode == self.mode:
@@ -687,6 +722,8 @@ class ArduPilotAutopilot(Autopilot):
             return R_ACCEPTED
         if mode == "LAND":
             self._land()
+        elif mode == "AUTO":
+            self.behaviour = "mission"
         elif mode in ("RTL", "SMART_RTL"):
             self._rtl()
         else:

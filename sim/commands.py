@@ -95,6 +95,7 @@ class CommandHandler:
         self.nan_policy = nan_policy
         self._event = event
         self._recent: dict[tuple[int, int, int, int], tuple[bytes, float, int]] = {}
+        self.mission = None  # sim.mission.MissionServer, set by the vehicle
         self.executed = 0
         self.duplicates = 0
 
@@ -173,6 +174,8 @@ class CommandHandler:
         """Commands for compid 1."""
         c, p = cmd.command, cmd.params
         ap = self.ap
+        if self.mission is not None and c in self.mission.commands:
+            return self.mission.command(c, p), None
         if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
             return ap.arm_disarm(p), None
         if c == M.MAV_CMD_DO_SET_MODE:

@@ -70,6 +70,8 @@ def _ardupilot_defaults(limits: VehicleLimits) -> list[tuple[str, float, int]]:
         ("WPNAV_SPEED_DN", round(limits.max_speed_v_m_s * 100.0), REAL32),
         ("WPNAV_ACCEL", round(limits.max_accel_m_s2 * 100.0), REAL32),
         ("ATC_RATE_Y_MAX", math.degrees(limits.max_yaw_rate_rad_s), REAL32),
+        ("WPNAV_RADIUS", 200.0, REAL32),  # cm: a mission waypoint counts as reached
+        ("FS_OPTIONS", 0, INT32),  # bit 1 (2): continue AUTO on GCS failsafe
     ]
 
 

@@ -19,6 +19,7 @@ from sim.clock import SimClock
 from sim.commands import CommandHandler, RejectFaults, command_from_message, is_for_us
 from sim.config import Home, VehicleLimits
 from sim.kinematics import Battery, BatteryModel, Multicopter
+from sim.mission import MissionServer
 from sim.params import ParamStore
 from sim.signing import SignatureChecker, refresh_outgoing, setup_outgoing, split_frames
 from sim.state_log import StateLog
@@ -101,6 +102,11 @@ class Simulator:
                                        self.mav, self.mav_cam, rng_cmd,
                                        RejectFaults(opts.reject_commands), opts.nan_policy,
                                        self.event)
+        self.mission = MissionServer(opts.flavour, self.mav, self.ap, self.vehicle, self.camera,
+                                     opts.home, self.event)
+        self.ap.has_mission = self.mission.has_mission
+        self.emitters[M.MAVLINK_MSG_ID_MISSION_CURRENT] = self.mission.send_current
+        self.commands.mission = self.mission
         self._last_t_s = 0.0
         self._next_state_s = 0.0
         self._stop = False
@@ -192,16 +198,9 @@ class Simulator:
                 index = self.params.index_of(name)
                 if index >= 0:
                     self._param_value(index)
-        elif kind == "MISSION_REQUEST_LIST":
-            if is_for_us(msg.target_system):
-                self.mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                            getattr(msg, "mission_type", 0))
-        elif kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
-            if is_for_us(msg.target_system):
-                count = getattr(msg, "count", 0)
-                result = M.MAV_MISSION_ACCEPTED if count == 0 else M.MAV_MISSION_UNSUPPORTED
-                self.mav.mission_ack_send(msg.get_srcSystem(), msg.get_srcComponent(), result,
-                                          getattr(msg, "mission_type", 0))
+        elif kind.startswith("MISSION_"):
+            if is_for_us(getattr(msg, "target_system", 0)):
+                self.mission.handle(msg, now_s)
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:
                 self.mav.timesync_send(int(now_s * 1e9), msg.ts1)
@@ -237,6 +236,7 @@ class Simulator:
         speed = float(math.sqrt(float(self.vehicle.vel @ self.vehicle.vel)))
         self.battery.step(dt, self.ap.armed, speed)
         self.ap.update(now_s, self.battery.charge)
+        self.mission.update(now_s)
 
     def run(self) -> None:
         """Serve until stop() or --duration."""
