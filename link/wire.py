@@ -84,6 +84,36 @@ class Result(enum.Enum):
             return cls.OTHER
 
 
+class MissionResult(enum.Enum):
+    """MISSION_ACK results (MAV_MISSION_RESULT), by name."""
+
+    ACCEPTED = _mav.MAV_MISSION_ACCEPTED
+    ERROR = _mav.MAV_MISSION_ERROR
+    UNSUPPORTED_FRAME = _mav.MAV_MISSION_UNSUPPORTED_FRAME
+    UNSUPPORTED = _mav.MAV_MISSION_UNSUPPORTED
+    NO_SPACE = _mav.MAV_MISSION_NO_SPACE
+    INVALID = _mav.MAV_MISSION_INVALID
+    INVALID_PARAM1 = _mav.MAV_MISSION_INVALID_PARAM1
+    INVALID_PARAM2 = _mav.MAV_MISSION_INVALID_PARAM2
+    INVALID_PARAM3 = _mav.MAV_MISSION_INVALID_PARAM3
+    INVALID_PARAM4 = _mav.MAV_MISSION_INVALID_PARAM4
+    INVALID_PARAM5_X = _mav.MAV_MISSION_INVALID_PARAM5_X
+    INVALID_PARAM6_Y = _mav.MAV_MISSION_INVALID_PARAM6_Y
+    INVALID_PARAM7 = _mav.MAV_MISSION_INVALID_PARAM7
+    INVALID_SEQUENCE = _mav.MAV_MISSION_INVALID_SEQUENCE
+    DENIED = _mav.MAV_MISSION_DENIED
+    OPERATION_CANCELLED = _mav.MAV_MISSION_OPERATION_CANCELLED
+    OTHER = -1
+
+    @classmethod
+    def of(cls, value: int) -> MissionResult:
+        """The result named by ``value`` (OTHER for one we do not know)."""
+        try:
+            return cls(value)
+        except ValueError:
+            return cls.OTHER
+
+
 class Stream(enum.IntEnum):
     """Telemetry the client asks for with SET_MESSAGE_INTERVAL (values: message ids)."""
 
@@ -236,9 +266,61 @@ class CaptureStatus:
     image_count: int
 
 
+@dataclass(frozen=True, slots=True)
+class MissionRequest:
+    """The vehicle asks for mission item ``seq`` (MISSION_REQUEST_INT or MISSION_REQUEST)."""
+
+    seq: int
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionAck:
+    """MISSION_ACK: the end of a transfer, or its refusal."""
+
+    result: MissionResult
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionCount:
+    """MISSION_COUNT: how many items the vehicle holds (the start of a download)."""
+
+    count: int
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItemIn:
+    """A downloaded MISSION_ITEM_INT: params 1-7, with 5 and 6 in degrees for a frame
+    with a position (the wire carries degE7)."""
+
+    seq: int
+    frame: int
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    autocontinue: bool
+
+
+@dataclass(frozen=True, slots=True)
+class MissionCurrent:
+    """MISSION_CURRENT: the item the vehicle flies (or will fly) now."""
+
+    seq: int
+    total: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItemReached:
+    """MISSION_ITEM_REACHED."""
+
+    seq: int
+
+
 Event = (Heartbeat | LocalPosition | Attitude | ClockSample | LandedState | Battery
          | PositionEstimate | StatusText | CommandAck | ImageCaptured | CaptureStatus
-         | ParamValue)
+         | ParamValue | MissionRequest | MissionAck | MissionCount | MissionItemIn
+         | MissionCurrent | MissionItemReached)
 
 
 @dataclass(slots=True)
@@ -315,6 +397,11 @@ def _autopilot(value: int) -> Autopilot:
     return Autopilot.OTHER
 
 
+# Frames whose MISSION_ITEM_INT x, y are latitude and longitude in degE7.
+_POSITION_FRAMES = frozenset({_mav.MAV_FRAME_GLOBAL, _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                              _mav.MAV_FRAME_GLOBAL_INT, _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                              _mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                              _mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
 _NOT_CLOCK_SAMPLES = frozenset({"LOCAL_POSITION_NED", "ATTITUDE", "CAMERA_IMAGE_CAPTURED"})
 """LOCAL_POSITION_NED and ATTITUDE sample the clock themselves; see _decode."""
 
@@ -405,6 +492,24 @@ def _decode(msg) -> list[Event]:
                               int(msg.param_type)))
     elif kind == "CAMERA_CAPTURE_STATUS":
         out.append(CaptureStatus(component_id=comp, image_count=int(msg.image_count)))
+    elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+        out.append(MissionRequest(int(msg.seq), int(getattr(msg, "mission_type", 0))))
+    elif kind == "MISSION_ACK":
+        out.append(MissionAck(MissionResult.of(int(msg.type)),
+                              int(getattr(msg, "mission_type", 0))))
+    elif kind == "MISSION_COUNT":
+        out.append(MissionCount(int(msg.count), int(getattr(msg, "mission_type", 0))))
+    elif kind == "MISSION_ITEM_INT":
+        x, y = float(msg.x), float(msg.y)
+        if msg.frame in _POSITION_FRAMES:
+            x, y = x / 1e7, y / 1e7
+        out.append(MissionItemIn(int(msg.seq), int(msg.frame), int(msg.command),
+                                 (msg.param1, msg.param2, msg.param3, msg.param4, x, y,
+                                  msg.z), bool(msg.autocontinue)))
+    elif kind == "MISSION_CURRENT":
+        out.append(MissionCurrent(int(msg.seq), int(getattr(msg, "total", 0) or 0)))
+    elif kind == "MISSION_ITEM_REACHED":
+        out.append(MissionItemReached(int(msg.seq)))
     elif kind == "CAMERA_FEEDBACK":
         out.append(ImageCaptured(component_id=comp, index=int(msg.img_idx), ok=True,
                                  time_boot_s=None, source="camera_feedback"))
@@ -665,3 +770,48 @@ class Wire:
         self._send(self._conn.mav.command_long_encode(
             target, component_id, int(command), min(confirmation, 255), *p))
 
+
+    # -------------------------------------------------------------- mission protocol
+
+    def send_mission_count(self, count: int) -> None:
+        """MISSION_COUNT: the start of an upload of ``count`` items (0 clears)."""
+        self._send(self._conn.mav.mission_count_encode(
+            self.bound_system or 0, AUTOPILOT_COMPONENT_ID, count, _MISSION))
+
+    def send_mission_item(self, seq: int, frame: int, command: int,
+                          params: tuple[float, float, float, float, float, float, float],
+                          autocontinue: bool = True) -> None:
+        """MISSION_ITEM_INT ``seq``; params 5 and 6 are degrees in a frame with a position
+        (sent as degE7), plain numbers otherwise."""
+        p1, p2, p3, p4, p5, p6, p7 = (float(v) for v in params)
+        if frame in _POSITION_FRAMES:
+            x, y = int(round(p5 * 1e7)), int(round(p6 * 1e7))
+        else:
+            x = int(round(p5)) if math.isfinite(p5) else 0
+            y = int(round(p6)) if math.isfinite(p6) else 0
+        self._send(self._conn.mav.mission_item_int_encode(
+            self.bound_system or 0, AUTOPILOT_COMPONENT_ID, seq, frame, command, 0,
+            int(autocontinue), p1, p2, p3, p4, x, y, p7, _MISSION))
+
+    def send_mission_request_list(self) -> None:
+        """MISSION_REQUEST_LIST: the start of a download."""
+        self._send(self._conn.mav.mission_request_list_encode(
+            self.bound_system or 0, AUTOPILOT_COMPONENT_ID, _MISSION))
+
+    def send_mission_request(self, seq: int) -> None:
+        """MISSION_REQUEST_INT ``seq`` (download)."""
+        self._send(self._conn.mav.mission_request_int_encode(
+            self.bound_system or 0, AUTOPILOT_COMPONENT_ID, seq, _MISSION))
+
+    def send_mission_ack(self, result: MissionResult = MissionResult.ACCEPTED) -> None:
+        """MISSION_ACK: the end of a download."""
+        self._send(self._conn.mav.mission_ack_encode(
+            self.bound_system or 0, AUTOPILOT_COMPONENT_ID, result.value, _MISSION))
+
+    def send_mission_clear(self) -> None:
+        """MISSION_CLEAR_ALL."""
+        self._send(self._conn.mav.mission_clear_all_encode(
+            self.bound_system or 0, AUTOPILOT_COMPONENT_ID, _MISSION))
+
+
+_MISSION = _mav.MAV_MISSION_TYPE_MISSION

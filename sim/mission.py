@@ -92,7 +92,7 @@ class MissionServer:
         self.camera = camera
         self.home = home
         self._event = event
-        self.items: list[Item] = []
+        self.items: list[Item] = [self._home_item()] if flavour == "ardupilot" else []
         self.current = self._first()
         self._upload: _Upload | None = None
         self._sent_current = self.current
@@ -131,7 +131,7 @@ class MissionServer:
         return M.MAV_MISSION_ACCEPTED
 
     def _set_items(self, items: list[Item]) -> None:
-        if self.flavour == "ardupilot" and items:
+        if self.flavour == "ardupilot":  # home stays in seq 0, even when cleared
             items = [self._home_item()] + items[1:]
         self.items = items
         self.current = self._first()
