@@ -53,6 +53,7 @@ examples:
   fly-mission out/plan/path.csv --dry-run --autopilot ardupilot --log-dir out/flight-ap
   fly-mission out/plan/path.csv --link udpin:0.0.0.0:14540 --config configs/vehicle.yaml
   fly-mission out/plan/path.csv --link udpin:0.0.0.0:14540 --resume out/flight
+  fly-mission out/plan/path.csv --mode mission --config configs/demo.yaml --dry-run
 """
 
 
@@ -71,6 +72,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--log-dir", type=Path, default=Path("out/flight"), metavar="DIR",
                    help="where flight.jsonl, flight.tlog and flight.png go "
                         "(default %(default)s)")
+    p.add_argument("--mode", choices=("offboard", "mission"), default="offboard",
+                   help="offboard (default): stream setpoints from here; mission: upload the "
+                        "path as a MAVLink mission the autopilot flies itself, through link "
+                        "losses (needs --config naming a mission file with a georef)")
     p.add_argument("--dt", type=float, default=None, metavar="S",
                    help="sample period of the padded x,y,z,yaw format (s)")
     p.add_argument("--plot", action="store_true", help="write flight.png into the log dir")
@@ -248,6 +253,19 @@ class _Refused(Exception):
     pass
 
 
+def _mission_georef(config: Path):
+    """The georeference mission mode needs (WGS-84 items), from a mission file."""
+    from mission.export import require_georef
+    from mission.georef import georef_of
+
+    if _vehicle_yaml(config) == config:
+        raise InputError(f"{config}: --mode mission needs a mission file (such as "
+                         "configs/demo.yaml) with a 'georef' section, not a vehicle.yaml")
+    mission = load_mission_config(config)
+    return require_georef(georef_of(mission.georef, f"{mission.source}: georef"),
+                          str(mission.source), "--mode mission")
+
+
 def _main(argv: Sequence[str] | None) -> int:
     args = _parser().parse_args(argv)
     from link.flight import Flight, FlightOptions, Outcome, path_digest
@@ -272,6 +290,12 @@ def _main(argv: Sequence[str] | None) -> int:
         if not left:
             console.print("nothing left to fly: every capture is in the log")
             return EXIT_OK
+    georef = None
+    if args.mode == "mission":
+        if args.resume is not None:
+            raise InputError("--resume is for offboard mode (a mission is resumed by the "
+                             "vehicle itself)")
+        georef = _mission_georef(args.config)
     try:
         _check(path, vehicle, args.config, args.force, console)
     except _Refused as error:
@@ -292,7 +316,12 @@ def _main(argv: Sequence[str] | None) -> int:
                             camera_check=not args.no_camera_check)
     try:
         with LiveProgress(console) as progress:
-            result = Flight(path, vehicle, options, progress).run()
+            if georef is not None:
+                from link.mission_flight import MissionModeFlight
+                flight = MissionModeFlight(path, vehicle, options, georef, progress)
+            else:
+                flight = Flight(path, vehicle, options, progress)
+            result = flight.run()
     finally:
         if sim is not None:
             died = sim.poll()

@@ -61,6 +61,7 @@ class Command(enum.IntEnum):
     REQUEST_MESSAGE = _mav.MAV_CMD_REQUEST_MESSAGE
     IMAGE_START_CAPTURE = _mav.MAV_CMD_IMAGE_START_CAPTURE
     DO_DIGICAM_CONTROL = _mav.MAV_CMD_DO_DIGICAM_CONTROL
+    MISSION_START = _mav.MAV_CMD_MISSION_START
 
 
 class Result(enum.Enum):
@@ -128,6 +129,7 @@ class Stream(enum.IntEnum):
     EKF_STATUS = _mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT
     CAMERA_IMAGE_CAPTURED = _mav.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED
     CAMERA_CAPTURE_STATUS = _mav.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS
+    MISSION_CURRENT = _mav.MAVLINK_MSG_ID_MISSION_CURRENT
 
 
 class Landed(enum.Enum):
@@ -752,6 +754,14 @@ class Wire:
         self._send(self._conn.mav.set_position_target_local_ned_encode(
             boot_ms, target, AUTOPILOT_COMPONENT_ID, _mav.MAV_FRAME_LOCAL_NED, mask,
             north_m, east_m, down_m, *vel, *acc, yaw_rad, 0.0))
+
+    def send_param_set(self, component_id: int, name: str, value: float,
+                       integer: bool) -> None:
+        """PARAM_SET of ``name`` as ArduPilot takes it (the value as a float; INT32 or
+        REAL32 type); the answer is a ParamValue."""
+        kind = _mav.MAV_PARAM_TYPE_INT32 if integer else _mav.MAV_PARAM_TYPE_REAL32
+        self._send(self._conn.mav.param_set_encode(
+            self.bound_system or 0, component_id, name.encode("ascii"), float(value), kind))
 
     def send_param_read(self, component_id: int, name: str) -> None:
         """PARAM_REQUEST_READ of ``name`` (by name: index -1); the answer is a ParamValue."""

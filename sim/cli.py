@@ -156,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add uniform +-MS to the latency (order is kept)")
     f.add_argument("--outage", type=_window, action="append", default=[],
                    metavar="START:DURATION", help="link silent in both directions; repeatable")
+    f.add_argument("--mission-capacity", type=int, default=0, metavar="N",
+                   help="store at most N mission items (a longer upload is refused "
+                        "NO_SPACE); 0: no limit")
     f.add_argument("--reject-commands", type=_probability, default=0.0, metavar="P",
                    help="ack a command TEMPORARILY_REJECTED or DENIED (not run) with "
                         "probability P")
@@ -209,6 +212,7 @@ def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for -
         link_faults=LinkFaults(args.loss, args.latency / 1000.0, args.jitter / 1000.0,
                                tuple(args.outage)),
         reject_commands=args.reject_commands, camera_fail=args.camera_fail,
+        mission_capacity=max(0, args.mission_capacity),
         battery_sag=args.battery_sag, gps_glitches=tuple(args.gps_glitch), signing_key=key,
         require_signing=args.require_signing)
 

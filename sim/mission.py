@@ -84,8 +84,9 @@ class MissionServer:
 
     def __init__(self, flavour: str, mav: M.MAVLink, autopilot: Autopilot,
                  vehicle: Multicopter, camera: Camera, home: Home,
-                 event: Callable[..., None]) -> None:
+                 event: Callable[..., None], capacity: int = 0) -> None:
         self.flavour = flavour
+        self.capacity = capacity  # items the vehicle can store (0: no limit)
         self.mav = mav
         self.ap = autopilot
         self.vehicle = vehicle
@@ -178,6 +179,10 @@ class MissionServer:
             self._upload = None
             self._set_items([])
             self.mav.mission_ack_send(*src, M.MAV_MISSION_ACCEPTED, 0)
+            return
+        if self.capacity and count > self.capacity:
+            self._event("mission_upload_refused", count=count, result=M.MAV_MISSION_NO_SPACE)
+            self.mav.mission_ack_send(*src, M.MAV_MISSION_NO_SPACE, 0)
             return
         self._upload = _Upload(src, count, [], now_s)
         self._event("mission_upload", count=count)

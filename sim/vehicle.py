@@ -59,6 +59,7 @@ class SimOptions:
     duration_s: float | None = None
     link_faults: LinkFaults = field(default_factory=LinkFaults)
     reject_commands: float = 0.0
+    mission_capacity: int = 0  # 0: no limit
     camera_fail: float = 0.0
     battery_sag: bool = False
     gps_glitches: tuple[Window, ...] = ()
@@ -111,7 +112,7 @@ class Simulator:
                                        RejectFaults(opts.reject_commands), opts.nan_policy,
                                        self.event)
         self.mission = MissionServer(opts.flavour, self.mav, self.ap, self.vehicle, self.camera,
-                                     opts.home, self.event)
+                                     opts.home, self.event, opts.mission_capacity)
         self.ap.has_mission = self.mission.has_mission
         self.emitters[M.MAVLINK_MSG_ID_MISSION_CURRENT] = self.mission.send_current
         self.commands.mission = self.mission

@@ -1,0 +1,320 @@
+"""``fly-mission --mode mission``: the autopilot flies the path as its own MAVLink mission.
+
+The session (connect, pre-flight, camera check, logs, Ctrl-C, safe stop) is ``Flight``'s;
+this sequencer replaces take-off, rows and landing:
+
+1. Build the mission items of the vehicle's flavour (``mission.items``: NAV_WAYPOINT
+   with hold and yaw, CONDITION_YAW on ArduPilot, the camera item each one runs) from
+   the mission file's georeference, upload them and download them back to compare
+   (``link.mission_transfer``). A refusal (MISSION_ACK error) or a mismatch clears the
+   vehicle's mission and ends the session REFUSED (exit 1).
+2. ArduPilot only: set FS_OPTIONS bit 1 (continue AUTO when the ground station is lost)
+   and WPNAV_RADIUS to ``settle_position_m``, read back.
+3. Arm in the hold mode (PX4 HOLD, ArduPilot GUIDED) and send MISSION_START.
+4. Follow MISSION_CURRENT and MISSION_ITEM_REACHED; log each camera confirmation as a
+   capture of the next capture row, with the pose the vehicle reported, exactly as
+   offboard mode logs it. A lost link does not stop the vehicle: the client waits up to
+   ``link_loss_abort_s`` for it to come back, then picks up from the vehicle's current
+   item; PX4 images confirmed while the link was down are asked for again by index
+   (CAMERA_IMAGE_CAPTURED), ArduPilot's CAMERA_FEEDBACK cannot be, so those are logged
+   as unconfirmed.
+5. The mission ends with NAV_LAND (``end_action: land``; the vehicle disarms) or with
+   its last item reached (``hover``).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+from link import wire
+from link.commands import CommandDenied, LinkTimeout, params
+from link.flight import (
+    MODE_CONFIRM_S,
+    CaptureRecord,
+    Flight,
+    FlightOptions,
+    MissingCapture,
+    Outcome,
+    Reporter,
+    _Abort,
+    _LinkLost,
+    _pose_dict,
+    _row_pose,
+)
+from link.mission_transfer import MissionRejected, MissionTransfer, vehicle_items
+from mission.config import VehicleConfig
+from mission.frames import wrap_pi
+from mission.georef import Georef
+from mission.items import CAMERA_COMMANDS, NAV_COMMANDS, Command, build_mission
+from mission.path import MissionPath
+
+FS_OPTIONS_CONTINUE_AUTO = 2  # ArduCopter FS_OPTIONS bit 1
+_IMAGE_CAPTURED_MESSAGE_ID = 263
+MISSION_END_MARGIN_S = 120.0
+"""Vehicle seconds beyond the planned flight time before the client gives up waiting."""
+
+
+class MissionModeFlight(Flight):
+    """One session of flying ``path`` as an uploaded mission (see the module docstring)."""
+
+    def __init__(self, path: MissionPath, vehicle: VehicleConfig, options: FlightOptions,
+                 georef: Georef, reporter: Reporter | None = None) -> None:
+        super().__init__(path, vehicle, options, reporter)
+        self.georef = georef
+        self._lock = threading.Lock()
+        self._images: list[wire.ImageCaptured] = []  # confirmations not yet logged
+        self._seen: set[tuple[str, int]] = set()
+        self._reached: list[int] = []
+        self._current: int | None = None
+        self._camera_seqs: list[int] = []  # seq of the k-th camera item
+        self._camera_navs: list[int] = []  # seq of the NAV item that starts it
+        self._logged: set[int] = set()  # capture indices logged (confirmed or not)
+        self._last_seq = 0
+        self._land_seq: int | None = None
+        self._first_image: int | None = None
+
+    # ------------------------------------------------------------------ events
+
+    def _on_event(self, event: wire.Event) -> None:
+        with self._lock:
+            if isinstance(event, wire.ImageCaptured) and event.ok:
+                key = (event.source, event.index)
+                if key not in self._seen:
+                    self._seen.add(key)
+                    self._images.append(event)
+            elif isinstance(event, wire.MissionCurrent):
+                self._current = event.seq
+            elif isinstance(event, wire.MissionItemReached):
+                self._reached.append(event.seq)
+
+    # ------------------------------------------------------------------ take-off
+
+    def _take_off(self) -> None:
+        v, flavour = self.vehicle, self._flavour
+        self.link.listen(self._on_event)
+        plan = build_mission(self.path, v, self.georef, flavour.name)
+        items = vehicle_items(plan, flavour.name)
+        self._camera_seqs = [i for i, it in enumerate(items) if it.command in CAMERA_COMMANDS]
+        navs = [i for i, it in enumerate(items) if int(it.command) in NAV_COMMANDS]
+        self._camera_navs = [max(n for n in navs if n < seq) for seq in self._camera_seqs]
+        self._last_seq = len(items) - 1
+        lands = [i for i, it in enumerate(items) if it.command == Command.NAV_LAND]
+        self._land_seq = lands[-1] if lands else None
+        if flavour.name == "ardupilot":
+            self._set_params({"FS_OPTIONS": (None, True),
+                              "WPNAV_RADIUS": (v.settle_position_m * 100.0, False)})
+        self.reporter.update(phase="upload")
+        transfer = MissionTransfer(self.link, self.clock, v.command_timeout_s,
+                                   v.command_retries, flavour.name)
+        try:
+            transfer.upload_and_verify(items)
+        except MissionRejected as error:
+            raise _Abort(Outcome.REFUSED, f"{error}; the vehicle's mission was cleared"
+                         ) from None
+        self.log.event("mission_uploaded", items=len(items), resends=transfer.resends,
+                       camera_items=self._camera_seqs, time_s=self.clock.now_s())
+        self._first_image = self.camera.discover()
+        try:  # progress at 1 Hz, also after an outage (ArduPilot streams only what is asked)
+            self.commander.send(wire.Command.SET_MESSAGE_INTERVAL,
+                                params(int(wire.Stream.MISSION_CURRENT), 1e6))
+        except (CommandDenied, LinkTimeout) as error:
+            self.log.event("stream_refused", stream="MISSION_CURRENT", reason=str(error))
+        self._set_mode(flavour.control_mode if flavour.name == "ardupilot"
+                       else flavour.hold_mode)
+        self._arm()
+        self._airborne = True
+        self._flight_start_s = self.clock.now_s()
+        self.commander.send(wire.Command.MISSION_START, params(0, 0))
+        self.log.event("mission_started", time_s=self.clock.now_s())
+        self._check_battery = True
+
+    def _set_params(self, wanted: dict[str, tuple[float | None, bool]]) -> None:
+        """Set ArduPilot parameters (None: OR in FS_OPTIONS' continue-AUTO bit), read back."""
+        component = self.telemetry.autopilot_component
+        now = self._read_params(tuple(wanted))
+        for name, (value, integer) in wanted.items():
+            if value is None:
+                value = float(int(now[name] or 0) | FS_OPTIONS_CONTINUE_AUTO)
+            for _ in range(self.vehicle.command_retries + 1):
+                self.link.send_param_set(component, name, value, integer)
+                self._pause(self.vehicle.command_timeout_s)
+                got = self.telemetry.param(component, name)
+                if got is not None and math.isclose(got.value(False), value, abs_tol=1e-3):
+                    break
+            else:
+                raise _Abort(Outcome.REFUSED, f"could not set {name} to {value:g}")
+            self.log.event("param_set", name=name, value=value)
+
+    # ------------------------------------------------------------------ the mission
+
+    def _fly_rows(self) -> None:
+        self.reporter.update(phase="mission")
+        budget_s = (self.vehicle.battery_budget_s + MISSION_END_MARGIN_S)
+        deadline = self.clock.deadline(budget_s)
+        while not self._mission_over():
+            if deadline.expired():
+                raise _Abort(Outcome.INCOMPLETE, "the mission did not end in time")
+            try:
+                self._wait(lambda _s: self._mission_over() or self._has_images(), 1.0)
+                self._log_images()
+                self._check_mode()
+            except _LinkLost:
+                self._ride_out_outage()
+        self._log_images()
+        self._recover_images(len(self._camera_seqs))  # every camera item has run
+        self._in_control = False
+
+    def _has_image(self, index: int) -> bool:
+        with self._lock:
+            return any(i.index == index for i in self._images)
+
+    def _has_images(self) -> bool:
+        with self._lock:
+            return bool(self._images)
+
+    def _mission_over(self) -> bool:
+        state = self.telemetry.state()
+        with self._lock:
+            reached = set(self._reached)
+        if self._land_seq is not None:
+            return (self._land_seq in reached or self._current == self._land_seq) and \
+                not state.armed and self._flight_start_s is not None
+        return self._last_seq in reached or (self._current is not None
+                                             and self._current > self._last_seq)
+
+    def _check_mode(self) -> None:
+        state = self.telemetry.state()
+        mission_mode = "AUTO" if self._flavour.name == "ardupilot" else "MISSION"
+        if state.armed and not self._flavour.in_mode(state.custom_mode, mission_mode):
+            started = self._flight_start_s is not None and \
+                self.clock.now_s() - self._flight_start_s > MODE_CONFIRM_S
+            if started:
+                name = self._flavour.mode_name(state.custom_mode)
+                raise _Abort(Outcome.REFUSED, f"the vehicle left {mission_mode} for {name} "
+                                              "(its failsafe or a pilot took over)")
+
+    def _log_images(self) -> None:
+        with self._lock:
+            images, self._images = self._images, []
+        for image in images:
+            k = self._capture_of(image)
+            if k is None:
+                self.log.event("image_extra", image_index=image.index, source=image.source)
+                continue
+            self._record(k, image, "live")
+
+    def _capture_of(self, image: wire.ImageCaptured) -> int | None:
+        """Which capture a confirmation is: PX4's by image index; else the next one, or a
+        later one when the vehicle's progress shows it has started that camera item."""
+        if (self._flavour.name == "px4" and self._first_image is not None
+                and image.source == "camera_image_captured"):
+            k = image.index - self._first_image
+        else:
+            k = min((j for j in range(len(self._capture_rows)) if j not in self._logged),
+                    default=None)
+            if k is None:
+                return None
+            current = self._current if self._current is not None else -1
+            started = [j for j, nav in enumerate(self._camera_navs) if nav <= current]
+            if started and started[-1] > k:
+                k = started[-1]  # those before it were confirmed while the link was down
+        if not 0 <= k < len(self._capture_rows) or k in self._logged:
+            return None
+        return k
+
+    def _record(self, k: int, image: wire.ImageCaptured, how: str) -> None:
+        row_index = self._capture_rows[k]
+        row = self.path.rows[row_index]
+        state = self.telemetry.state()
+        planned = _row_pose(row)
+        actual = self.alignment.to_cloud(state.pose) if state.pose is not None else None
+        pos_err = yaw_err = None
+        if actual is not None and how == "live":
+            pos_err = math.dist((planned.x_m, planned.y_m, planned.z_m),
+                                (actual.x_m, actual.y_m, actual.z_m))
+            yaw_err = abs(wrap_pi(actual.yaw_rad - planned.yaw_rad))
+        else:
+            actual = None  # asked for again later: where the vehicle is now says nothing
+        time_s = self.clock.now_s()
+        self._logged.add(k)
+        self._captures.append(CaptureRecord(index=k, row=row_index, planned=planned,
+                                            actual=actual, position_error_m=pos_err,
+                                            yaw_error_rad=yaw_err, time_s=time_s,
+                                            image_index=image.index, attempts=1))
+        self.log.event("capture", index=k, row=row_index, image_index=image.index,
+                       planned=_pose_dict(planned), actual=_pose_dict(actual),
+                       position_error_m=None if pos_err is None else round(pos_err, 4),
+                       yaw_error_rad=None if yaw_err is None else round(yaw_err, 5),
+                       time_s=round(time_s, 3), confirmation=image.source, attempts=1,
+                       mode="mission", recovered=how != "live")
+
+    # ------------------------------------------------------------------ link loss
+
+    def _ride_out_outage(self) -> None:
+        """The vehicle flies on: wait for the link, then catch up with the vehicle."""
+        v = self.vehicle
+        lost_at = self.clock.now_s()
+        self.log.event("link_lost", time_s=lost_at, current=self._current)
+        self._note("link lost: the vehicle flies its mission on; waiting", 4)
+        back = self.telemetry.wait_for(
+            lambda _s: (self.telemetry.silence_s() or 0.0) < v.heartbeat_timeout_s / 2,
+            v.link_loss_abort_s, poll=self._drain_changes)
+        if back is None:
+            raise _Abort(Outcome.LINK_LOST, f"link lost for {v.link_loss_abort_s:g} s; the "
+                                            "vehicle flies its mission alone")
+        self._pause(min(2.0, v.heartbeat_timeout_s))  # MISSION_CURRENT and images arrive
+        self.log.event("link_recovered", time_s=self.clock.now_s(), current=self._current,
+                       lost_s=round(self.clock.now_s() - lost_at, 2))
+        self._note(f"link back; the vehicle is at mission item {self._current}")
+        current = self._current if self._current is not None else 0
+        self._recover_images(sum(1 for nav in self._camera_navs if nav < current))
+        self._log_images()
+
+    def _recover_images(self, passed: int) -> None:
+        """Confirmations of the first ``passed`` captures lost in an outage: PX4's are
+        asked for by index; ArduPilot's cannot be, and are logged unconfirmed."""
+        for k in range(passed):
+            if k in self._logged:
+                continue
+            row = self._capture_rows[k]
+            if self._flavour.name == "px4" and self._first_image is not None:
+                index = self._first_image + k
+                try:
+                    self.commander.send(wire.Command.REQUEST_MESSAGE,
+                                        params(_IMAGE_CAPTURED_MESSAGE_ID, index),
+                                        component_id=self.camera.component_id, retries=2)
+                except (CommandDenied, LinkTimeout):
+                    pass
+                self._wait(lambda _s, i=index: self._has_image(i),
+                           self.vehicle.capture_timeout_s)
+                with self._lock:
+                    images, self._images = self._images, []
+                match = [i for i in images if i.index == index]
+                with self._lock:  # the others wait for their own turn
+                    self._images = [i for i in images if i.index != index] + self._images
+                if match:
+                    self._record(k, match[0], "requested")
+                    continue
+            self._logged.add(k)
+            self._missing.append(MissingCapture(k, row, "confirmation lost in a link "
+                                                        "outage"))
+            self.log.event("capture_unconfirmed", index=k, row=row,
+                           reason="the vehicle passed this camera item while the link was "
+                                  "down; its confirmation cannot be asked for again")
+
+    # ------------------------------------------------------------------ ending
+
+    def _finish(self) -> None:
+        self._airborne = self.telemetry.state().armed
+        self._vehicle_left = "landed" if not self._airborne else "hovering"
+        self.log.event("mission_over", time_s=self.clock.now_s(), reached=len(self._reached))
+
+    def _final_outcome(self) -> tuple[Outcome, str]:
+        confirmed = self._captures
+        todo = len(self._capture_rows)
+        if self._missing or len(confirmed) < todo:
+            rows = ", ".join(str(m.row) for m in self._missing)
+            return (Outcome.INCOMPLETE, f"mission flown; {len(confirmed)} of {todo} captures "
+                    f"confirmed" + (f"; unconfirmed at rows {rows}" if rows else ""))
+        return Outcome.COMPLETED, f"mission flown; all {todo} captures confirmed"

@@ -1,0 +1,97 @@
+"""fly-mission --mode mission against the real sim-vehicle: the autopilot flies the upload.
+
+The demo's small path in both flavours (every capture confirmed, at its pose, by the
+simulator's own record), through a 10 s link outage, and a mission the vehicle refuses.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.integration.conftest import ROOT, read_jsonl
+from tests.integration.test_fly_mission import SMALL_PATH, _assert_captures_on_pose
+
+pytestmark = pytest.mark.integration
+TEST_TIMEOUT_S = 90
+DEMO = ROOT / "configs" / "demo.yaml"
+SPEEDUP = 10
+
+
+def _fly(tmp_path: Path, *args: str) -> tuple[subprocess.CompletedProcess, Path]:
+    log_dir = tmp_path / "log"
+    cmd = [sys.executable, "-m", "link.cli", str(SMALL_PATH), "--mode", "mission",
+           "--config", str(DEMO), "--log-dir", str(log_dir), "--dry-run", "--speedup",
+           str(SPEEDUP), "--sim-arg=--state-log-rate=50", *args]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=80)
+    return done, log_dir
+
+
+def _events(log_dir: Path, name: str) -> list[dict]:
+    return [r for r in read_jsonl(log_dir / "flight.jsonl") if r.get("event") == name]
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_mission_mode_confirms_every_capture_at_its_pose(tmp_path: Path, autopilot: str):
+    done, log_dir = _fly(tmp_path, "--autopilot", autopilot)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr
+    _assert_captures_on_pose(log_dir)
+    assert _events(log_dir, "mission_uploaded")
+    sim = read_jsonl(log_dir / "sim_state.jsonl")
+    mode = "MISSION" if autopilot == "px4" else "AUTO"
+    states = [r for r in sim if r["kind"] == "state" and not r["on_ground"]]
+    assert states and all(r["mode"] == mode for r in states), "flown by the autopilot alone"
+    assert not [r for r in sim if r.get("event") == "command" and r["command"] == 84], \
+        "mission mode sends no offboard setpoints"
+
+
+def test_px4_mission_mode_through_a_10_s_outage(tmp_path: Path):
+    done, log_dir = _fly(tmp_path, "--outage", "12:10")
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr
+    _assert_captures_on_pose(log_dir)  # the vehicle's own record: all taken at the pose
+    lost, back = _events(log_dir, "link_lost"), _events(log_dir, "link_recovered")
+    assert lost and back and back[0]["lost_s"] >= 5.0
+    captures = _events(log_dir, "capture")
+    assert any(c["recovered"] for c in captures), "confirmations asked for after the outage"
+
+
+def test_ardupilot_mission_mode_through_a_10_s_outage(tmp_path: Path):
+    done, log_dir = _fly(tmp_path, "--autopilot", "ardupilot", "--outage", "16:10")
+    # The mission completes; the images taken while the link was down cannot be
+    # confirmed (ArduPilot's CAMERA_FEEDBACK is sent once), so the session says so.
+    assert done.returncode == 1, done.stdout[-2000:] + done.stderr
+    assert "unconfirmed" in done.stderr
+    assert _events(log_dir, "mission_over") and _events(log_dir, "link_recovered")
+    sim = read_jsonl(log_dir / "sim_state.jsonl")
+    shots = [r for r in sim if r["kind"] == "capture" and r["result"] == 1]
+    assert len(shots) == 4, "the vehicle took every image"
+    unconfirmed = _events(log_dir, "capture_unconfirmed")
+    confirmed = _events(log_dir, "capture")
+    assert unconfirmed and len(unconfirmed) + len(confirmed) == 4
+    outage = [r for r in sim if r["kind"] == "state" and 16.0 <= r["t_s"] < 26.0]
+    assert any(not r["on_ground"] and r["mode"] == "AUTO" for r in outage)
+    final = [r for r in sim if r["kind"] == "state"][-1]
+    assert final["on_ground"] and not final["armed"]
+
+
+def test_a_mission_the_vehicle_refuses_is_exit_1_and_never_flown(tmp_path: Path):
+    done, log_dir = _fly(tmp_path, "--sim-arg=--mission-capacity=5")
+    assert done.returncode == 1
+    assert "NO_SPACE" in done.stderr and "cleared" in done.stderr
+    sim = read_jsonl(log_dir / "sim_state.jsonl")
+    assert not [r for r in sim if r.get("event") == "armed" and r.get("armed")]
+    stored = [r for r in sim if r.get("event") == "mission_stored"]
+    assert all(r["count"] == 0 for r in stored), "nothing half-uploaded is left"
+
+
+def test_mission_mode_without_a_georef_is_bad_input(tmp_path: Path):
+    cmd = [sys.executable, "-m", "link.cli", str(SMALL_PATH), "--mode", "mission", "--config",
+           str(ROOT / "configs" / "vehicle.yaml"), "--dry-run"]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=30)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1
+    assert "georef" in done.stderr
+
+
