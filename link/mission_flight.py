@@ -73,6 +73,7 @@ class MissionModeFlight(Flight):
         self._last_seq = 0
         self._land_seq: int | None = None
         self._first_image: int | None = None
+        self._image_base: int | None = None  # img_idx of capture 0 (ArduPilot)
 
     # ------------------------------------------------------------------ events
 
@@ -210,6 +211,8 @@ class MissionModeFlight(Flight):
         if (self._flavour.name == "px4" and self._first_image is not None
                 and image.source == "camera_image_captured"):
             k = image.index - self._first_image
+        elif self._image_base is not None:
+            k = image.index - self._image_base  # ArduPilot's img_idx counts every image
         else:
             k = min((j for j in range(len(self._capture_rows)) if j not in self._logged),
                     default=None)
@@ -219,6 +222,7 @@ class MissionModeFlight(Flight):
             started = [j for j, nav in enumerate(self._camera_navs) if nav <= current]
             if started and started[-1] > k:
                 k = started[-1]  # those before it were confirmed while the link was down
+            self._image_base = image.index - k
         if not 0 <= k < len(self._capture_rows) or k in self._logged:
             return None
         return k

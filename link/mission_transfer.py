@@ -32,7 +32,6 @@ from mission.items import Command, Frame, MissionItem, MissionPlan
 LATLON_TOLERANCE_DEG = 1e-7
 ALTITUDE_TOLERANCE_M = 0.01
 PARAM_RELATIVE_TOLERANCE = 1e-6
-_POSITION_FRAMES = (Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT)
 
 
 class MissionRejected(Exception):
@@ -62,33 +61,49 @@ def _same(a: float, b: float, abs_tol: float) -> bool:
     return abs(a - b) <= max(abs_tol, PARAM_RELATIVE_TOLERANCE * max(abs(a), abs(b)))
 
 
+_SAME_FRAME = {5: 0, 6: 3}  # the *_INT frames are the same frames
+
+
+def _flown_params(item: MissionItem) -> dict[int, float]:
+    """The params (0-based) that decide how the vehicle flies ``item``: what a download
+    is compared on. Autopilots store others quantized or not at all (ArduPilot keeps a
+    waypoint's hold in whole seconds and drops its acceptance radius)."""
+    command = int(item.command)
+    if command in (Command.NAV_WAYPOINT, Command.NAV_TAKEOFF, Command.NAV_LAND):
+        return {0: item.params[0]} if command == Command.NAV_WAYPOINT else {}
+    if command == Command.CONDITION_YAW:
+        return {0: item.params[0], 3: item.params[3]}
+    if command == Command.IMAGE_START_CAPTURE:
+        return {2: item.params[2]}
+    return {}
+
+
 def differences(sent: Sequence[MissionItem], got: Sequence[MissionItem],
                 autopilot: str) -> list[str]:
-    """How ``got`` (downloaded) differs from ``sent`` (uploaded); empty if it does not."""
+    """How ``got`` (downloaded) differs from ``sent`` (uploaded) in what the vehicle will
+    fly: commands, positions (1e-7 deg, 1 cm), holds, yaws, image counts. Empty if not."""
     if len(sent) != len(got):
         return [f"{len(got)} items on the vehicle, {len(sent)} uploaded"]
     out = []
     first = 1 if autopilot == "ardupilot" else 0  # seq 0: the vehicle's own home
     for seq in range(first, len(sent)):
         a, b = sent[seq], got[seq]
-        if (int(a.command), int(a.frame)) != (int(b.command), int(b.frame)):
-            out.append(f"item {seq}: command/frame {int(b.command)}/{int(b.frame)}, "
-                       f"uploaded {int(a.command)}/{int(a.frame)}")
+        if int(a.command) != int(b.command):
+            out.append(f"item {seq}: command {int(b.command)}, uploaded {int(a.command)}")
             continue
-        position = int(a.frame) in _POSITION_FRAMES
-        for k in range(7):
-            if position and k in (4, 5):
-                ok = abs(a.params[k] - b.params[k]) <= LATLON_TOLERANCE_DEG
-            elif position and k == 6:
-                ok = _same(a.params[k], b.params[k], ALTITUDE_TOLERANCE_M)
-            elif k in (4, 5):  # integers on the wire
-                want = round(a.params[k]) if math.isfinite(a.params[k]) else 0
-                ok = b.params[k] == want
-            else:
-                ok = _same(a.params[k], b.params[k], 1e-4)
-            if not ok:
-                out.append(f"item {seq}: param{k + 1} {b.params[k]!r}, uploaded "
-                           f"{a.params[k]!r}")
+        if int(a.command) in (Command.NAV_WAYPOINT, Command.NAV_TAKEOFF, Command.NAV_LAND):
+            frame_a, frame_b = (_SAME_FRAME.get(int(f), int(f)) for f in (a.frame, b.frame))
+            if frame_a != frame_b:
+                out.append(f"item {seq}: frame {int(b.frame)}, uploaded {int(a.frame)}")
+            for k in (4, 5):
+                if not abs(a.params[k] - b.params[k]) <= LATLON_TOLERANCE_DEG:
+                    out.append(f"item {seq}: param{k + 1} {b.params[k]!r}, uploaded "
+                               f"{a.params[k]!r}")
+            if not _same(a.params[6], b.params[6], ALTITUDE_TOLERANCE_M):
+                out.append(f"item {seq}: altitude {b.params[6]!r}, uploaded {a.params[6]!r}")
+        for k, want in _flown_params(a).items():
+            if not _same(want, b.params[k], 0.01):
+                out.append(f"item {seq}: param{k + 1} {b.params[k]!r}, uploaded {want!r}")
     return out
 
 

@@ -7,13 +7,16 @@ The items are the ones each autopilot's mission engine executes (docs/flying.md,
   param2 acceptance radius m, param4 yaw as a compass bearing), and after a capture row
   ``IMAGE_START_CAPTURE`` (one image). PX4 runs a DO item once the waypoint before it is
   reached and its hold has elapsed, so the image is taken at the pose, after the hold.
-- **ArduPilot Copter**: it ignores NAV_WAYPOINT's yaw, so every waypoint is followed by
-  ``CONDITION_YAW`` (absolute bearing). ArduPilot starts the DO/condition items after a
-  NAV item as soon as that NAV item *starts* (AP_Mission::advance_current_nav_cmd), so a
-  camera item right after the waypoint would fire on the way. A capture row therefore
-  becomes waypoint (hold) + CONDITION_YAW, then the same waypoint again (hold 0) +
-  CONDITION_YAW + ``DO_DIGICAM_CONTROL`` (shoot): the second waypoint starts when the hold
-  is over, and the camera waits for the yaw condition to be met.
+- **ArduPilot Copter**: it ignores NAV_WAYPOINT's yaw, so every waypoint is preceded by
+  ``CONDITION_YAW`` (absolute bearing). ArduPilot runs the DO/condition items that
+  follow a NAV item when that NAV item is complete (hold included), as the next NAV item
+  starts (AP_Mission::advance_current_nav_cmd; seen on ArduCopter 4.7 SITL: "Mission: 8
+  WP" then "Mission: 7 DigiCamCtrl"), a condition holding back the DO items after it.
+  So the yaw for a row goes before its waypoint (it is turned on the way there). A
+  capture row is then: waypoint (hold), CONDITION_YAW again, ``DO_DIGICAM_CONTROL``
+  (shoot), and the same waypoint once more as the next NAV item, held for the time the
+  whole turn from the previous row takes: the vehicle stays at the pose while the yaw
+  condition completes and the camera fires (on a short leg the turn outlasts the hold).
 
 Both end with ``NAV_LAND`` at the last row when the vehicle config says ``land``.
 Altitudes are relative to home (``GLOBAL_RELATIVE_ALT``), home being the take-off point
@@ -31,7 +34,7 @@ import numpy as np
 
 from mission.config import VehicleConfig
 from mission.errors import InputError
-from mission.frames import Alignment
+from mission.frames import Alignment, wrap_pi
 from mission.georef import Georef
 from mission.path import MissionPath, PathRow
 
@@ -58,11 +61,11 @@ class Frame(IntEnum):
     GLOBAL_RELATIVE_ALT = 3  # altitude above home
 
 
+# A waypoint this close to the previous row is the same pose (ArduPilot's stay).
+SAME_POSE_M = 1e-3
 NAV_COMMANDS = frozenset({Command.NAV_WAYPOINT, Command.NAV_TAKEOFF, Command.NAV_LAND,
                           Command.NAV_RETURN_TO_LAUNCH})
 CAMERA_COMMANDS = frozenset({Command.IMAGE_START_CAPTURE, Command.DO_DIGICAM_CONTROL})
-# A waypoint this close to the previous row is the same pose (ArduPilot's capture pair).
-SAME_POSE_M = 1e-3
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,24 +143,27 @@ def build_mission(path: MissionPath, vehicle: VehicleConfig, georef: Georef, aut
     rate_deg_s = math.degrees(vehicle.max_yaw_rate_rad_s)
     px4 = autopilot == "px4"
     first_yaw = _bearing_deg(georef, rows[0].yaw_rad)
+    # param4 of a take-off is its yaw on PX4; ArduPilot Copter ignores it (files keep it).
     items = [MissionItem(Command.NAV_TAKEOFF, Frame.GLOBAL_RELATIVE_ALT,
-                         (0.0, 0.0, 0.0, first_yaw if px4 else math.nan, float(lla[0, 0]),
-                          float(lla[0, 1]), float(rel[0])))]
-    if not px4:
-        items.append(_yaw_item(first_yaw, rate_deg_s))
+                         (0.0, 0.0, 0.0, first_yaw, float(lla[0, 0]), float(lla[0, 1]),
+                          float(rel[0])))]
     images = 0
     for i, row in enumerate(rows):
         yaw = _bearing_deg(georef, row.yaw_rad)
         if i > 0:
-            items.append(_waypoint(lla[i], float(rel[i]), row.hold_s, radius,
-                                   yaw if px4 else math.nan))
             if not px4:
                 items.append(_yaw_item(yaw, rate_deg_s))
+            items.append(_waypoint(lla[i], float(rel[i]), row.hold_s, radius,
+                                   yaw if px4 else math.nan))
         if row.capture:
             if not px4:
-                items += [_waypoint(lla[i], float(rel[i]), 0.0, radius, math.nan),
-                          _yaw_item(yaw, rate_deg_s)]
+                items.append(_yaw_item(yaw, rate_deg_s))
             items.append(_camera_item(autopilot, images))
+            if not px4:
+                previous = rows[i - 1].yaw_rad if i > 0 else row.yaw_rad
+                turn_s = abs(wrap_pi(row.yaw_rad - previous)) / vehicle.max_yaw_rate_rad_s
+                items.append(_waypoint(lla[i], float(rel[i]), math.ceil(turn_s + 0.5), radius,
+                                       math.nan))
             images += 1
     if vehicle.end_action == "land":
         items.append(MissionItem(Command.NAV_LAND, Frame.GLOBAL_RELATIVE_ALT,
@@ -205,8 +211,10 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
     capture, relative yaw, a camera before any waypoint), are an ``InputError`` naming
     ``source`` and the item (``labels[i]``, default ``item i + 1``).
     """
-    rows: list[list] = []  # [x, y, z, yaw, hold, capture]
+    rows: list[list] = []  # [xyz, yaw, hold, capture]
     home_alt = plan.home_lla[2]
+    pending_yaw: float | None = None  # ArduPilot's CONDITION_YAW, for the next waypoint
+    after_camera = False  # ArduPilot: the waypoint after a camera item is the same pose
     for i, item in enumerate(plan.items):
         where = labels[i] if labels is not None else f"item {i + 1}"
         command, p = int(item.command), item.params
@@ -224,20 +232,21 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
                 raise InputError(f"{source}: {where}: {command_name(command)} has no position")
             xyz = georef.from_wgs84(np.array([[p[4], p[5], alt]]))[0]
             yaw = (float(georef.yaw_from_bearing(math.radians(p[3])))
-                   if math.isfinite(p[3]) else None)
-            hold = p[0] if command == Command.NAV_WAYPOINT and math.isfinite(p[0]) else 0.0
-            if (rows and command == Command.NAV_WAYPOINT and hold == 0.0 and not rows[-1][3]
+                   if math.isfinite(p[3]) else pending_yaw)
+            pending_yaw = None
+            if (after_camera and command == Command.NAV_WAYPOINT
                     and np.linalg.norm(xyz - rows[-1][0]) < SAME_POSE_M):
-                continue  # the same pose again (ArduPilot's capture pair)
+                after_camera = False
+                continue  # ArduPilot's stay at the pose while the camera fires
+            after_camera = False
+            hold = p[0] if command == Command.NAV_WAYPOINT and math.isfinite(p[0]) else 0.0
             if yaw is None:
                 yaw = rows[-1][1] if rows else 0.0
             rows.append([xyz, yaw, hold, False])
         elif command == Command.CONDITION_YAW:
             if p[3] != 0:
                 raise _unsupported(source, where, "CONDITION_YAW relative to the current yaw")
-            if not rows:
-                raise InputError(f"{source}: {where}: CONDITION_YAW before any waypoint")
-            rows[-1][1] = float(georef.yaw_from_bearing(math.radians(p[0])))
+            pending_yaw = float(georef.yaw_from_bearing(math.radians(p[0])))
         elif command in CAMERA_COMMANDS:
             if command == Command.IMAGE_START_CAPTURE and p[2] != 1:
                 raise _unsupported(source, where, f"IMAGE_START_CAPTURE of {p[2]:g} images "
@@ -247,6 +256,8 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
             if not rows:
                 raise InputError(f"{source}: {where}: a camera item before any waypoint")
             rows[-1][3] = True
+            after_camera = True
+            pending_yaw = None
         else:
             raise _unsupported(source, where, f"command {command_name(command)} is not "
                                "supported")

@@ -13,9 +13,10 @@ item 0 is replaced by home, a download returns home there, and the mission start
 
 Execution runs in PX4's MISSION or ArduPilot's AUTO mode while armed. PX4 runs items in
 order: a NAV item until reached and its hold has passed, then the DO items after it.
-ArduPilot starts the DO/condition items after a NAV item as soon as that NAV item starts
-(AP_Mission::advance_current_nav_cmd), one after the other, CONDITION_YAW holding the
-next until the yaw is reached. Both send MISSION_ITEM_REACHED per NAV item and
+ArduPilot runs the DO/condition items after a NAV item once that NAV item is complete,
+as the next NAV item starts (AP_Mission::advance_current_nav_cmd), one after the other,
+CONDITION_YAW holding back the next until the yaw is reached; the next NAV item's
+completion drops what is still pending. Both send MISSION_ITEM_REACHED per NAV item and
 MISSION_CURRENT on change (and as a stream, sim.streams). A lost link does not stop a mission (PX4's
 NAV_DLL_ACT is 0; ArduPilot's GCS failsafe spares AUTO when FS_OPTIONS bit 1 is set).
 Simplified: no WP_YAW_BEHAVIOR (a waypoint keeps the last commanded yaw), no DO_JUMP.
@@ -41,6 +42,8 @@ REQUEST_TRIES = 10
 """Then the upload is abandoned with MAV_MISSION_OPERATION_CANCELLED."""
 TAKEOFF_REACHED_M = 0.15
 YAW_REACHED_RAD = math.radians(2.0)
+PX4_YAW_ACCEPT_RAD = math.radians(12.0)
+"""PX4's MIS_YAW_ERR default: a waypoint with a yaw is reached within this heading error."""
 
 NAV = {M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
        M.MAV_CMD_NAV_RETURN_TO_LAUNCH}
@@ -316,12 +319,12 @@ class MissionServer:
                 target = Target(float(v.pos[0]), float(v.pos[1]), target.down_m, yaw)
             v.set_target(target, restart_lag=it.command == M.MAV_CMD_NAV_TAKEOFF)
         self._event("mission_item", seq=index, command=it.command)
-        if self.flavour == "ardupilot":
+        if self.flavour == "ardupilot":  # the DO items after the NAV item just completed
             self._dos = []
-            for j in range(index + 1, len(self.items)):
+            for j in range(index - 1, self._first() - 1, -1):
                 if self.items[j].command in NAV:
                     break
-                self._dos.append(j)
+                self._dos.insert(0, j)
 
     def _nav_done(self, it: Item, now_s: float) -> bool:
         v = self.vehicle
@@ -337,6 +340,9 @@ class MissionServer:
                           (t.north_m, t.east_m, t.down_m))
             if d > self._radius_m(it):
                 return False
+            if (self.flavour == "px4" and t.yaw_rad is not None
+                    and abs(wrap_pi(v.yaw_rad - t.yaw_rad)) > PX4_YAW_ACCEPT_RAD):
+                return False  # PX4 waits for the heading too (MIS_YAW_ERR)
             self._reached_at_s = now_s
         hold_s = it.params[0] if math.isfinite(it.params[0]) else 0.0
         return now_s - self._reached_at_s >= hold_s

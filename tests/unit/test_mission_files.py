@@ -157,15 +157,19 @@ def test_each_autopilot_gets_the_camera_and_yaw_items_it_executes(demo) -> None:
     ap = build_mission(path, config.vehicle, georef, "ardupilot").items
     # PX4: yaw in the waypoint, the image after it (after its hold).
     assert px4 == [22, 16, 2000, 16, 2000, 16, 2000, 16, 2000, 21]
-    # ArduPilot: yaw as CONDITION_YAW; the camera after a second, hold-free waypoint at
-    # the same pose, because ArduPilot starts DO items when the preceding waypoint starts.
-    assert [int(i.command) for i in ap[:7]] == [22, 115, 16, 115, 16, 115, 203]
-    hold, again = ap[2], ap[4]
-    assert hold.params[0] == 1.0 and again.params[0] == 0.0
-    assert again.params[4:7] == hold.params[4:7]
+    # ArduPilot: the yaw as CONDITION_YAW before the waypoint (flown on the way there),
+    # the camera right after it: ArduPilot runs DO items once the waypoint (and its hold)
+    # is complete.
+    assert [int(i.command) for i in ap] == [22] + [115, 16, 115, 203, 16] * 4 + [21]
+    assert ap[2].params[0] == 1.0  # the hold
     # Cloud yaw -90 deg (looking along -y) in an ENU cloud is a bearing of 180 deg.
-    assert ap[3].params[0] == pytest.approx(180.0, abs=1e-3)
-    assert ap[6].params[4] == 1.0  # shoot
+    assert ap[1].params[0] == pytest.approx(180.0, abs=1e-3)
+    assert ap[4].params[4] == 1.0  # shoot
+    # ... then the same pose again, held for the whole turn from the previous row's yaw
+    # (0 to -90 deg at 45 deg/s: 2 s, plus half a second, in whole seconds)
+    stay = ap[5]
+    assert stay.command == Command.NAV_WAYPOINT and stay.params[4:7] == ap[2].params[4:7]
+    assert stay.params[0] == 3.0
 
 
 def test_geojson_shows_the_path_captures_home_and_fence(demo) -> None:
