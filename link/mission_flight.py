@@ -67,6 +67,9 @@ class MissionModeFlight(Flight):
         self._seen: set[tuple[str, int]] = set()
         self._reached: list[int] = []
         self._current: int | None = None
+        # the furthest item the vehicle has been at since MISSION_START (ArduPilot goes
+        # back to item 1 once it has landed and disarmed)
+        self._furthest = -1
         self._camera_seqs: list[int] = []  # seq of the k-th camera item
         self._camera_navs: list[int] = []  # seq of the NAV item that starts it
         self._logged: set[int] = set()  # capture indices logged (confirmed or not)
@@ -86,6 +89,8 @@ class MissionModeFlight(Flight):
                     self._images.append(event)
             elif isinstance(event, wire.MissionCurrent):
                 self._current = event.seq
+                if self._flight_start_s is not None:
+                    self._furthest = max(self._furthest, event.seq)
             elif isinstance(event, wire.MissionItemReached):
                 self._reached.append(event.seq)
 
@@ -179,8 +184,8 @@ class MissionModeFlight(Flight):
         with self._lock:
             reached = set(self._reached)
         if self._land_seq is not None:
-            return (self._land_seq in reached or self._current == self._land_seq) and \
-                not state.armed and self._flight_start_s is not None
+            landing = self._land_seq in reached or self._furthest >= self._land_seq
+            return landing and not state.armed and self._flight_start_s is not None
         return self._last_seq in reached or (self._current is not None
                                              and self._current > self._last_seq)
 
