@@ -7,7 +7,9 @@ known before anything is read (the header, or the file's lines), and a cloud abo
 config's ``max_points`` is refused then. The config's 4x4 ``transform`` (or, without
 one, its ``up_axis``) is applied while the columns are converted to float64 (nothing
 for an identity), so every later stage and every output is in that z-up "cloud frame".
-Non-finite points are dropped.
+Non-finite points are dropped. With a georeference in a CRS (``mission.georef``), the
+transform brings the file to that CRS and the points are then converted to the local
+ENU frame at its ``crs_origin``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from mission.config import CloudSource
-from mission.errors import InputError
+from mission.errors import ConfigError, InputError
+from mission.georef import Georef
 from mission.pointfile import map_xyz, read_pcd_header, read_ply_header
 
 HEADER_SUFFIXES = (".ply", ".pcd")
@@ -147,12 +150,12 @@ def _columns(path: Path, suffix: str, max_points: int) -> Sequence[np.ndarray]:
     return points[:, 0], points[:, 1], points[:, 2]
 
 
-def read_cloud(path: Path, source: CloudSource) -> np.ndarray:
+def read_cloud(path: Path, source: CloudSource, georef: Georef | None = None) -> np.ndarray:
     """The cloud at ``path`` as (n, 3) float64 meters in the z-up cloud frame
     (column-major, see ``transform_columns``).
 
     Missing, unreadable, unsupported, empty or over-budget files are an ``InputError``
-    naming the file.
+    naming the file; so is a cloud that does not fit the CRS of ``georef``.
     """
     path = Path(path)
     if not path.exists():
@@ -174,4 +177,9 @@ def read_cloud(path: Path, source: CloudSource) -> np.ndarray:
         points = points[np.isfinite(points).all(axis=1)]
     if len(points) == 0:
         raise InputError(f"{path}: no points (empty or unreadable cloud)")
+    if georef is not None and georef.crs is not None:
+        if source.up_axis != "+z" and source.transform is None:
+            raise ConfigError(f"{path}: a cloud in {georef.crs} is z-up by definition; "
+                              "drop 'up_axis' (or give a 'transform' into the CRS)")
+        return np.asfortranarray(georef.crs_to_cloud(points, str(path)))
     return points

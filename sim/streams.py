@@ -24,6 +24,7 @@ PX4_DEFAULT_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,  # real PX4 SIH: 1 Hz unasked
 }
 ARDUPILOT_DEFAULT_HZ: dict[int, float] = {
@@ -37,6 +38,7 @@ ARDUPILOT_REQUESTED_HZ: dict[int, float] = {
 
 DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
+                                        M.MAVLINK_MSG_ID_MISSION_CURRENT,
                                         M.MAVLINK_MSG_ID_EKF_STATUS_REPORT),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                  M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
