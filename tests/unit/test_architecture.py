@@ -4,7 +4,8 @@ The imports of every module under planner/, mission/, link/, sim/ and scenes/ ar
 with ``ast`` (imports inside functions included) and checked against the arrows:
 planner -> mission <- link; sim and scenes import none of them; mission imports none of
 them except ``mission/cli.py`` -> ``planner.verify`` (lazily, for ``--box``);
-``planner/cli.py`` may also use ``scenes`` (to generate a demo scene on first use).
+``planner/cli.py`` may also use ``scenes`` (to generate a demo scene on first use);
+imaging/ (the photographs and the mosaic) may use ``mission`` and ``scenes`` only.
 pymavlink lives in link/ (only ``link/wire.py``) and sim/.
 """
 
@@ -17,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("planner", "mission", "link", "sim", "scenes")
+PACKAGES = ("planner", "mission", "link", "sim", "scenes", "imaging")
 
 # What each package may import from the others (its own package is always allowed).
 ALLOWED: dict[str, set[str]] = {
@@ -26,6 +27,7 @@ ALLOWED: dict[str, set[str]] = {
     "link": {"mission"},
     "sim": set(),
     "scenes": set(),
+    "imaging": {"mission", "scenes"},
 }
 # Single modules allowed one more arrow: file -> the exact modules it may import.
 EXCEPTIONS: dict[str, set[str]] = {
@@ -125,6 +127,13 @@ def test_mission_cli_is_the_only_mission_module_that_may_see_the_planner() -> No
     assert _wrong_arrow(Import("planner/poses.py", 1, "scenes.church"))
     assert _wrong_arrow(Import("scenes/church.py", 1, "sim.vehicle"))
     assert _wrong_arrow(Import("sim/vehicle.py", 1, "scenes.church"))
+    # imaging reads the flight's outputs, never the flight client, planner or simulator
+    assert not _wrong_arrow(Import("imaging/captures.py", 1, "mission.frames"))
+    assert not _wrong_arrow(Import("imaging/church_render.py", 1, "scenes.church"))
+    assert _wrong_arrow(Import("imaging/captures.py", 1, "sim.state_log"))
+    assert _wrong_arrow(Import("imaging/register.py", 1, "planner.plane"))
+    assert _wrong_arrow(Import("imaging/captures.py", 1, "link.flight"))
+    assert _wrong_arrow(Import("mission/checks.py", 1, "imaging.pinhole"))
 
 
 def test_relative_imports_are_resolved(tmp_path: Path) -> None:

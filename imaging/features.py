@@ -1,0 +1,102 @@
+"""Feature matching between overlapping photographs: SIFT on a reduced copy, ratio test,
+a gate around where the logged poses predict the match, and RANSAC on a homography.
+
+Coordinates returned are full-resolution pixels (OpenCV centres), whatever the reduction.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REDUCTION = 4
+"""Features are found on the image decoded at 1/REDUCTION per side (libjpeg's own scaling)."""
+_REDUCED_FLAG = {1: cv2.IMREAD_GRAYSCALE, 2: cv2.IMREAD_REDUCED_GRAYSCALE_2,
+                 4: cv2.IMREAD_REDUCED_GRAYSCALE_4, 8: cv2.IMREAD_REDUCED_GRAYSCALE_8}
+MAX_FEATURES = 2500
+RATIO = 0.8
+"""Lowe's ratio test."""
+RANSAC_PX = 6.0
+"""RANSAC reprojection threshold, full-resolution pixels."""
+MIN_INLIERS = 20
+MAX_MATCHES_PER_PAIR = 300
+"""Inliers kept per pair for the adjustment (evenly spread by random subsampling)."""
+WORKERS = 2
+
+
+@dataclass(frozen=True, slots=True)
+class Features:
+    """Keypoints (n, 2) full-resolution px and SIFT descriptors (n, 128) float32."""
+
+    points: np.ndarray
+    descriptors: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class PairMatch:
+    """RANSAC inliers between images i and j: points (n, 2) in each, full-resolution px."""
+
+    i: int
+    j: int
+    points_i: np.ndarray
+    points_j: np.ndarray
+    homography_ji: np.ndarray
+    """(3, 3) image j px -> image i px (RANSAC fit)."""
+    candidates: int
+
+
+def detect(path: Path) -> Features:
+    """SIFT features of one photograph (decoded reduced)."""
+    data = np.fromfile(path, np.uint8)
+    gray = cv2.imdecode(data, _REDUCED_FLAG[REDUCTION])
+    sift = cv2.SIFT_create(nfeatures=MAX_FEATURES)
+    keypoints, desc = sift.detectAndCompute(gray, None)
+    if desc is None:
+        return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32))
+    pts = np.array([k.pt for k in keypoints], float) * REDUCTION + (REDUCTION - 1) / 2
+    return Features(pts, desc)
+
+
+def detect_all(paths: list[Path]) -> list[Features]:
+    """Features of every photograph, two at a time (OpenCV releases the GIL)."""
+    with ThreadPoolExecutor(WORKERS) as pool:
+        return list(pool.map(detect, paths))
+
+
+def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    q = np.column_stack((pts, np.ones(len(pts)))) @ h.T
+    return q[:, :2] / q[:, 2:]
+
+
+def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndarray | None,
+               gate_px: float, rng: np.random.Generator) -> PairMatch | None:
+    """Match two photographs; None below MIN_INLIERS. ``predicted_ji`` (3, 3), when the
+    poses give one, maps j px to i px and gates the candidates to ``gate_px``."""
+    if len(fi.points) < MIN_INLIERS or len(fj.points) < MIN_INLIERS:
+        return None
+    matcher = cv2.BFMatcher(cv2.NORM_L2)
+    knn = matcher.knnMatch(fj.descriptors, fi.descriptors, k=2)
+    good = [m[0] for m in knn if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
+    if len(good) < MIN_INLIERS:
+        return None
+    pj = fj.points[[m.queryIdx for m in good]]
+    pi = fi.points[[m.trainIdx for m in good]]
+    if predicted_ji is not None:
+        near = np.linalg.norm(_apply(predicted_ji, pj) - pi, axis=1) < gate_px
+        pj, pi = pj[near], pi[near]
+        if len(pj) < MIN_INLIERS:
+            return None
+    h, inliers = cv2.findHomography(pj, pi, cv2.USAC_MAGSAC, RANSAC_PX, maxIters=5000,
+                                    confidence=0.999)
+    if h is None or inliers is None or int(inliers.sum()) < MIN_INLIERS:
+        return None
+    keep = inliers.ravel().astype(bool)
+    pi, pj = pi[keep], pj[keep]
+    if len(pi) > MAX_MATCHES_PER_PAIR:
+        pick = rng.choice(len(pi), MAX_MATCHES_PER_PAIR, replace=False)
+        pi, pj = pi[pick], pj[pick]
+    return PairMatch(i, j, pi, pj, h, len(good))
