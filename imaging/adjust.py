@@ -2,10 +2,10 @@
 
 Each image i has an initial map G0_i from its pixels to the plane (from the logged pose,
 or chained from a neighbour's when it has none). The adjustment finds for every image a
-small correcting homography C_i of the plane about its footprint centre c_i, so that
+small correcting similarity C_i of the plane about its footprint centre c_i, so that
 matched features land on the same plane point in both images, while each logged pose
 pulls its image back with a prior whose scale is the pose uncertainty. All images are
-solved together (Gauss-Newton over 8 parameters per image, Huber-reweighted), so errors do
+solved together (Gauss-Newton over NPAR parameters per image, Huber-reweighted), so errors do
 not pile up along a row as they do when images are chained one after another.
 """
 
@@ -20,6 +20,9 @@ from imaging.features import PairMatch
 ITERATIONS = 8
 HUBER_SIGMAS = 2.0
 """Residuals beyond this many match sigmas are down-weighted (Huber)."""
+ROTATION_SIGMA_RAD = 0.002
+"""Prior on a footprint's in-plane rotation: the camera does not roll, so a pose error
+turns a near square-on footprint very little (yaw and pitch errors shift it)."""
 FREE_SIGMA_FACTOR = 1e3
 """An image without a pose prior gets one this much weaker, only to keep the system regular."""
 
@@ -40,30 +43,55 @@ def apply_h(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return q[:, :2] / q[:, 2:]
 
 
+NPAR = 4
+"""Per image: scale, rotation and translation of its footprint in the plane (a similarity).
+
+That is what a pose error does to a near square-on photo (position: shift and scale; yaw,
+pitch: shift; roll-free camera: little rotation); the keystone terms a full homography adds
+are left to the pose, since overlaps alone pin them too weakly."""
+
+
+def _core(params: np.ndarray) -> np.ndarray:
+    s, theta, tx, ty = params
+    return np.array([[1 + s, -theta, tx], [theta, 1 + s, ty], [0.0, 0.0, 1.0]])
+
+
 def _correction(params: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """C_i as a (3, 3) homography of absolute plane coordinates."""
-    a, b, c, d, tx, ty, g, h = params
-    core = np.array([[1 + a, b, tx], [c, 1 + d, ty], [g, h, 1.0]])
+    """C_i as a (3, 3) map of absolute plane coordinates."""
     shift, back = np.eye(3), np.eye(3)
     shift[:2, 2] = -centre
     back[:2, 2] = centre
-    return back @ core @ shift
+    return back @ _core(params) @ shift
 
 
 def _local(params: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """X - c (n, 2) and its Jacobian (n, 2, 8) for local points q (n, 2)."""
-    a, b, c, d, tx, ty, g, h = params
+    """C(q) (n, 2) for local points q (n, 2), and its Jacobian (n, 2, NPAR)."""
     x, y = q[:, 0], q[:, 1]
-    num_x = (1 + a) * x + b * y + tx
-    num_y = c * x + (1 + d) * y + ty
-    den = g * x + h * y + 1.0
-    out = np.column_stack((num_x / den, num_y / den))
-    jac = np.zeros((len(q), 2, 8))
-    jac[:, 0, 0], jac[:, 0, 1], jac[:, 0, 4] = x / den, y / den, 1 / den
-    jac[:, 1, 2], jac[:, 1, 3], jac[:, 1, 5] = x / den, y / den, 1 / den
-    jac[:, 0, 6], jac[:, 0, 7] = -out[:, 0] * x / den, -out[:, 0] * y / den
-    jac[:, 1, 6], jac[:, 1, 7] = -out[:, 1] * x / den, -out[:, 1] * y / den
+    out = apply_h(_core(params), q)
+    jac = np.zeros((len(q), 2, NPAR))
+    jac[:, 0, 0], jac[:, 1, 0] = x, y
+    jac[:, 0, 1], jac[:, 1, 1] = -y, x
+    jac[:, 0, 2] = 1.0
+    jac[:, 1, 3] = 1.0
     return out, jac
+
+
+def _transfer(pi: np.ndarray, pj: np.ndarray, qi: np.ndarray, qj: np.ndarray,
+              ci: np.ndarray, cj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Residual (n, 2): i's corrected point carried back through j's correction into j's
+    initial frame, less j's point; with its Jacobians (n, 2, NPAR) for i and for j.
+
+    Measured in j's initial frame, the residual does not change when every image is scaled
+    about one point together, so that mode is left to the priors. (The Jacobian for j must
+    be taken at the carried point z, not at j's own point: the difference is a term in the
+    residual itself that would make a shrink look like an improvement.)"""
+    xi, ji = _local(pi, qi)
+    core_j = _core(pj)
+    z = apply_h(np.linalg.inv(core_j), xi + ci - cj)
+    _, jz = _local(pj, z)
+    # C_j(z) = y  =>  dz = -A_j^-1 dC_j/dparams (z) for the similarity's linear part A_j
+    jj = np.einsum("ab,nbk->nak", np.linalg.inv(core_j[:2, :2]), jz)
+    return z - qj, ji, jj
 
 
 def adjust(initial: list[np.ndarray], centres: list[np.ndarray], half_sizes: list[float],
@@ -76,36 +104,35 @@ def adjust(initial: list[np.ndarray], centres: list[np.ndarray], half_sizes: lis
     move, None for no pose; match_sigma: expected match error in plane units.
     """
     n = len(initial)
-    params = np.zeros((n, 8))
+    params = np.zeros((n, NPAR))
     q0 = [(apply_h(initial[m.i], m.points_i) - centres[m.i],
            apply_h(initial[m.j], m.points_j) - centres[m.j]) for m in matches]
-    prior_w = np.zeros((n, 8))
+    prior_w = np.zeros((n, NPAR))
     for k, (sigma, half) in enumerate(zip(prior_sigma, half_sizes, strict=True)):
-        s = sigma if sigma is not None else FREE_SIGMA_FACTOR * half
-        scales = np.array([half, half, half, half, 1.0, 1.0, half * half, half * half])
-        prior_w[k] = (scales / s) ** 2
+        if sigma is None:
+            s = FREE_SIGMA_FACTOR * half
+            prior_w[k] = (np.array([half, half, 1.0, 1.0]) / s) ** 2
+        else:
+            prior_w[k] = [(half / sigma) ** 2, ROTATION_SIGMA_RAD**-2, sigma**-2, sigma**-2]
 
     def residuals() -> list[np.ndarray]:
-        out = []
-        for m, (qi, qj) in zip(matches, q0, strict=True):
-            xi = _local(params[m.i], qi)[0] + centres[m.i]
-            xj = _local(params[m.j], qj)[0] + centres[m.j]
-            out.append(np.linalg.norm(xi - xj, axis=1))
-        return out
+        return [np.linalg.norm(_transfer(params[m.i], params[m.j], qi, qj, centres[m.i],
+                                         centres[m.j])[0], axis=1)
+                for m, (qi, qj) in zip(matches, q0, strict=True)]
 
     before = residuals()
     for _ in range(ITERATIONS):
         normal = np.diag(prior_w.ravel())
         rhs = -(prior_w * params).ravel()
         for m, (qi, qj) in zip(matches, q0, strict=True):
-            xi, ji = _local(params[m.i], qi)
-            xj, jj = _local(params[m.j], qj)
-            r = (xi + centres[m.i]) - (xj + centres[m.j])  # (n, 2)
+            r, ji, jj = _transfer(params[m.i], params[m.j], qi, qj, centres[m.i],
+                                  centres[m.j])
             dist = np.linalg.norm(r, axis=1)
             w = np.where(dist <= HUBER_SIGMAS * match_sigma, 1.0,
                          HUBER_SIGMAS * match_sigma / np.maximum(dist, 1e-30))
             w = w / match_sigma**2
-            si, sj = slice(8 * m.i, 8 * m.i + 8), slice(8 * m.j, 8 * m.j + 8)
+            si = slice(NPAR * m.i, NPAR * m.i + NPAR)
+            sj = slice(NPAR * m.j, NPAR * m.j + NPAR)
             normal[si, si] += np.einsum("n,nka,nkb->ab", w, ji, ji)
             normal[sj, sj] += np.einsum("n,nka,nkb->ab", w, jj, jj)
             cross = np.einsum("n,nka,nkb->ab", w, ji, jj)
@@ -113,9 +140,9 @@ def adjust(initial: list[np.ndarray], centres: list[np.ndarray], half_sizes: lis
             normal[sj, si] -= cross.T
             rhs[si] -= np.einsum("n,nka,nk->a", w, ji, r)
             rhs[sj] += np.einsum("n,nka,nk->a", w, jj, r)
-        step = np.linalg.solve(normal, rhs).reshape(n, 8)
+        step = np.linalg.solve(normal, rhs).reshape(n, NPAR)
         params += step
-        if np.max(np.abs(step[:, 4:6])) < 1e-6 * max(match_sigma, 1e-12):
+        if np.max(np.abs(step[:, 2:4])) < 1e-6 * max(match_sigma, 1e-12):
             break
     maps = tuple(_correction(params[k], centres[k]) @ initial[k] for k in range(n))
     return Adjusted(maps, tuple(before), tuple(residuals()))

@@ -6,12 +6,15 @@ Coordinates returned are full-resolution pixels (OpenCV centres), whatever the r
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from mission.errors import InputError
 
 REDUCTION = 4
 """Features are found on the image decoded at 1/REDUCTION per side (libjpeg's own scaling)."""
@@ -52,7 +55,9 @@ class PairMatch:
 def detect(path: Path) -> Features:
     """SIFT features of one photograph (decoded reduced)."""
     data = np.fromfile(path, np.uint8)
-    gray = cv2.imdecode(data, _REDUCED_FLAG[REDUCTION])
+    gray = cv2.imdecode(data, _REDUCED_FLAG[REDUCTION]) if data.size else None
+    if gray is None:
+        raise InputError(f"{path}: corrupt or not an image (cannot be decoded)")
     sift = cv2.SIFT_create(nfeatures=MAX_FEATURES)
     keypoints, desc = sift.detectAndCompute(gray, None)
     if desc is None:
@@ -73,9 +78,12 @@ def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndarray | None,
-               gate_px: float, rng: np.random.Generator) -> PairMatch | None:
+               gate_px: float, rng: np.random.Generator,
+               on_plane: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+               ) -> PairMatch | None:
     """Match two photographs; None below MIN_INLIERS. ``predicted_ji`` (3, 3), when the
-    poses give one, maps j px to i px and gates the candidates to ``gate_px``."""
+    poses give one, maps j px to i px and gates the candidates to ``gate_px``;
+    ``on_plane(points_i, points_j) -> (n,) bool`` keeps only matches on the plane."""
     if len(fi.points) < MIN_INLIERS or len(fj.points) < MIN_INLIERS:
         return None
     matcher = cv2.BFMatcher(cv2.NORM_L2)
@@ -88,6 +96,11 @@ def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndar
     if predicted_ji is not None:
         near = np.linalg.norm(_apply(predicted_ji, pj) - pi, axis=1) < gate_px
         pj, pi = pj[near], pi[near]
+        if len(pj) < MIN_INLIERS:
+            return None
+    if on_plane is not None:
+        keep = on_plane(pi, pj)
+        pj, pi = pj[keep], pi[keep]
         if len(pj) < MIN_INLIERS:
             return None
     h, inliers = cv2.findHomography(pj, pi, cv2.USAC_MAGSAC, RANSAC_PX, maxIters=5000,

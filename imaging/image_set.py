@@ -13,9 +13,6 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
-import numpy as np
-
 from imaging.captures import flight_path_csv, logged_poses, read_jsonl
 from imaging.exif import read_optics
 from imaging.pinhole import CameraPose, Intrinsics
@@ -68,15 +65,6 @@ def _intrinsics(path: Path, sidecar: dict | None, camera: Camera | None) -> Intr
         return Intrinsics.from_camera(camera)
 
 
-def _check_readable(path: Path) -> tuple[int, int]:
-    """(width, height) of a decodable image; InputError naming a corrupt one."""
-    data = np.fromfile(path, np.uint8)
-    image = cv2.imdecode(data, cv2.IMREAD_REDUCED_GRAYSCALE_8) if data.size else None
-    if image is None:
-        raise InputError(f"{path}: corrupt or not an image (cannot be decoded)")
-    return image.shape[1], image.shape[0]
-
-
 def load_photos(folder: Path, flight_log: Path | None, camera: Camera | None) -> list[Photo]:
     """Every photograph in ``folder``, with intrinsics, and poses when a flight log is given."""
     poses: dict[int, CameraPose] = {}
@@ -89,7 +77,6 @@ def load_photos(folder: Path, flight_log: Path | None, camera: Camera | None) ->
         poses = logged_poses(records, flight_log, mission)
     photos = []
     for path in image_files(folder):
-        _check_readable(path)
         side_path = path.with_suffix(".json")
         sidecar = None
         if side_path.is_file():

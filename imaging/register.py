@@ -8,6 +8,7 @@ reason (listed); an image with neither a pose nor an overlap is bad input.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -26,6 +27,42 @@ GATE_PX = 400.0
 """A match more than this far (full px) from where the poses predict it is dropped."""
 MATCH_SIGMA_PX = 1.5
 """Expected match error, full-resolution image pixels."""
+PLANE_CLUSTER_M = 0.02
+"""Width of the parallax cluster taken as the plane of interest (see _plane_filter)."""
+CLUSTER_SUPPORT = 0.3
+"""The rearmost cluster with at least this share of the densest one's matches wins."""
+
+
+def _plane_filter(gi: np.ndarray, gj: np.ndarray, ci: np.ndarray, cj: np.ndarray
+                  ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Keep the matches that lie on the plane of interest, not on a surface in front.
+
+    A match's two plane points differ by the pose error (the same for every match of the
+    pair) plus a parallax along the baseline that grows with the point's height in front
+    of the plane: the wall around a recessed window, a frame, a pillar. Along the baseline
+    the matches form clusters, one per surface; the plane of interest is the rearmost
+    cluster (nothing of the object lies behind its plane) with real support. ``ci, cj``
+    are the camera positions projected on the plane.
+    """
+    base = cj - ci
+    length = float(np.linalg.norm(base))
+
+    def keep(pi: np.ndarray, pj: np.ndarray) -> np.ndarray:
+        d = apply_h(gi, pi) - apply_h(gj, pj)
+        if length < 1e-6 or len(d) == 0:
+            return np.ones(len(d), bool)
+        along = d @ (base / length)
+        across = d @ np.array([-base[1], base[0]]) / length
+        order = np.sort(along)
+        ends = np.searchsorted(order, order + PLANE_CLUSTER_M, side="right")
+        counts = ends - np.arange(len(order))
+        start = int(np.argmax(counts >= CLUSTER_SUPPORT * counts.max()))
+        lo = order[start]
+        sel = (along >= lo) & (along <= lo + PLANE_CLUSTER_M)
+        mid = np.median(across[sel])
+        return sel & (np.abs(across - mid) <= PLANE_CLUSTER_M)
+
+    return keep
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,17 +140,20 @@ def register(photos: list[Photo], plane: PlaneFrame | None,
         for j in range(i + 1, len(photos)):
             if i in rejected or j in rejected:
                 continue
-            predicted = None
+            predicted = plane_test = None
             if i in maps and j in maps:
                 if _overlap_share(footprint(maps[i], photos[i]),
                                   footprint(maps[j], photos[j])) < MIN_OVERLAP_SHARE:
                     continue
                 predicted = np.linalg.inv(maps[i]) @ maps[j]
-            candidates.append((i, j, predicted))
+                ci, cj = (plane.to_plane(photos[k].pose.position[None])[0] for k in (i, j))
+                plane_test = _plane_filter(maps[i], maps[j], ci, cj)
+            candidates.append((i, j, predicted, plane_test))
     with ThreadPoolExecutor(WORKERS) as pool:
         found = list(pool.map(
             lambda c: match_pair(c[0], c[1], features[c[0]], features[c[1]], c[2], GATE_PX,
-                                 np.random.default_rng([seed, c[0], c[1]])), candidates))
+                                 np.random.default_rng([seed, c[0], c[1]]), c[3]),
+            candidates))
     matches = [m for m in found if m is not None]
     if not with_pose:
         degree = np.zeros(len(photos), int)

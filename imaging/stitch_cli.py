@@ -192,7 +192,8 @@ def stitch(images: Path, plan: Path | None, flight: Path | None, camera: Path | 
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         cv2.imwrite(str(tmp / "mosaic.png"), cv2.cvtColor(comp.image, cv2.COLOR_RGB2BGR),
-                    [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                    [cv2.IMWRITE_PNG_COMPRESSION, 1,
+                     cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
         _coverage_png(comp, tmp / "coverage.png",
                       "area to cover: plan cells" if target else "")
         times["write"] = time.perf_counter() - t
