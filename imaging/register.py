@@ -23,8 +23,11 @@ from mission.errors import InputError
 
 MIN_OVERLAP_SHARE = 0.03
 """Pairs whose predicted footprints share less than this of the smaller one are not tried."""
-GATE_PX = 400.0
-"""A match more than this far (full px) from where the poses predict it is dropped."""
+GATE_SIGMAS = 4.0
+"""A match further than this many pose sigmas (both poses' errors together) from where
+the poses predict it is dropped: it cannot be the same point of the plane. This also
+keeps repeating patterns (masonry courses 0.3 m apart) from matching the wrong block."""
+MIN_GATE_PX = 40.0
 MATCH_SIGMA_PX = 1.5
 """Expected match error, full-resolution image pixels."""
 PLANE_CLUSTER_M = 0.02
@@ -33,16 +36,17 @@ CLUSTER_SUPPORT = 0.3
 """The rearmost cluster with at least this share of the densest one's matches wins."""
 
 
-def _plane_filter(gi: np.ndarray, gj: np.ndarray, ci: np.ndarray, cj: np.ndarray
-                  ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+def _plane_filter(gi: np.ndarray, gj: np.ndarray, ci: np.ndarray, cj: np.ndarray,
+                  gate_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """Keep the matches that lie on the plane of interest, not on a surface in front.
 
     A match's two plane points differ by the pose error (the same for every match of the
     pair) plus a parallax along the baseline that grows with the point's height in front
     of the plane: the wall around a recessed window, a frame, a pillar. Along the baseline
     the matches form clusters, one per surface; the plane of interest is the rearmost
-    cluster (nothing of the object lies behind its plane) with real support. ``ci, cj``
-    are the camera positions projected on the plane.
+    cluster (nothing of the object lies behind its plane) with real support, within
+    ``gate_m`` of where the poses put it. ``ci, cj`` are the camera positions projected on
+    the plane.
     """
     base = cj - ci
     length = float(np.linalg.norm(base))
@@ -53,7 +57,9 @@ def _plane_filter(gi: np.ndarray, gj: np.ndarray, ci: np.ndarray, cj: np.ndarray
             return np.ones(len(d), bool)
         along = d @ (base / length)
         across = d @ np.array([-base[1], base[0]]) / length
-        order = np.sort(along)
+        order = np.sort(along[np.abs(along) <= gate_m])
+        if len(order) == 0:
+            return np.zeros(len(d), bool)
         ends = np.searchsorted(order, order + PLANE_CLUSTER_M, side="right")
         counts = ends - np.arange(len(order))
         start = int(np.argmax(counts >= CLUSTER_SUPPORT * counts.max()))
@@ -118,8 +124,9 @@ def _in_extent(poly: np.ndarray, extent: tuple[float, float, float, float]) -> b
 
 def register(photos: list[Photo], plane: PlaneFrame | None,
              extent: tuple[float, float, float, float] | None, pose_sigma_m: float,
-             seed: int = 0) -> Registration:
-    """Register all photos (see module doc)."""
+             seed: int = 0, refine: bool = True) -> Registration:
+    """Register all photos (see module doc); ``refine=False`` places posed photos by their
+    poses alone (no features, no adjustment: the baseline the refinement is measured by)."""
     with_pose = plane is not None and any(p.pose is not None for p in photos)
     maps: dict[int, np.ndarray] = {}
     rejected: dict[int, str] = {}
@@ -134,7 +141,24 @@ def register(photos: list[Photo], plane: PlaneFrame | None,
                 rejected[k] = "its logged pose sees nothing of the area of interest"
             else:
                 maps[k] = g
+    if not refine:
+        if not with_pose:
+            raise InputError("--no-refine needs poses (--flight) and a plane (--plan)")
+        missing = [photos[k].path.name for k in range(len(photos))
+                   if k not in maps and k not in rejected]
+        if missing:
+            raise InputError(f"{photos[0].path.parent}: --no-refine: {missing[0]} has no "
+                             "logged pose")
+        used = tuple(sorted(maps))
+        empty = Adjusted(tuple(maps[k] for k in used), (), ())
+        return Registration("poses only", used, maps, rejected,
+                            dict.fromkeys(used, "pose only"), (), empty, "m")
     features: list[Features] = detect_all([p.path for p in photos])
+    gate_m = GATE_SIGMAS * pose_sigma_m * np.sqrt(2.0)
+    placed = [k for k in maps]
+    pixel_m = (float(np.median([np.sqrt(abs(np.linalg.det(_jacobian(maps[k], photos[k]))))
+                                for k in placed])) if placed else 1.0)
+    gate_px = max(gate_m / pixel_m, MIN_GATE_PX)
     candidates = []
     for i in range(len(photos)):
         for j in range(i + 1, len(photos)):
@@ -147,11 +171,11 @@ def register(photos: list[Photo], plane: PlaneFrame | None,
                     continue
                 predicted = np.linalg.inv(maps[i]) @ maps[j]
                 ci, cj = (plane.to_plane(photos[k].pose.position[None])[0] for k in (i, j))
-                plane_test = _plane_filter(maps[i], maps[j], ci, cj)
+                plane_test = _plane_filter(maps[i], maps[j], ci, cj, gate_m)
             candidates.append((i, j, predicted, plane_test))
     with ThreadPoolExecutor(WORKERS) as pool:
         found = list(pool.map(
-            lambda c: match_pair(c[0], c[1], features[c[0]], features[c[1]], c[2], GATE_PX,
+            lambda c: match_pair(c[0], c[1], features[c[0]], features[c[1]], c[2], gate_px,
                                  np.random.default_rng([seed, c[0], c[1]]), c[3]),
             candidates))
     matches = [m for m in found if m is not None]

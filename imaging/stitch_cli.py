@@ -23,8 +23,9 @@ from mission.config import load_camera
 from mission.errors import InputError, run_cli
 
 PROG = "stitch-mosaic"
-POSE_SIGMA_M = 0.05
-"""Default uncertainty of a logged pose, as a footprint-corner displacement on the plane."""
+POSE_SIGMA_M = 0.01
+"""Default uncertainty of a logged pose (m): RTK or vision class. Give --pose-sigma for a
+noisier estimate (with a looser prior, weakly linked groups of photos drift; docs/mosaic.md)."""
 MIN_HOLE_M2 = 1e-3
 """Uncovered patches smaller than this (3 cm x 3 cm) are not reported as holes."""
 
@@ -53,6 +54,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="mosaic resolution, m/px (default: the plan's max_gsd_m)")
     p.add_argument("--pose-sigma", type=float, default=POSE_SIGMA_M, metavar="M",
                    help=f"uncertainty of a logged pose, m (default {POSE_SIGMA_M})")
+    p.add_argument("--no-refine", action="store_true",
+                   help="place the photos by their logged poses alone (for comparison)")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="DIR")
     return p
 
@@ -126,7 +129,7 @@ def _report(photos: list[Photo], reg: Registration, grid: Grid, target: PlanTarg
     share, holes = _holes(comp, grid, target)
     gsd = source_gsd(reg, photos)
     plane = None
-    if target is not None and reg.mode == "poses+features":
+    if target is not None and reg.mode != "features only":
         plane = {"origin_m": list(target.plane.origin), "u": list(target.plane.u),
                  "v": list(target.plane.v),
                  "note": "plane point = origin + a u + b v; (a, b) in m"}
@@ -138,6 +141,8 @@ def _report(photos: list[Photo], reg: Registration, grid: Grid, target: PlanTarg
         "note": ("initial placement from the logged poses (flight.jsonl) on the plan's plane, "
                  "refined by SIFT matches and a joint adjustment"
                  if reg.mode == "poses+features" else
+                 "placed by the logged poses alone (--no-refine)" if reg.mode == "poses only"
+                 else
                  "feature-only registration (no poses or no plane): the mosaic is in the "
                  "frame of the reference photo; its scale on the object is unknown"),
         "plane": plane,
@@ -166,7 +171,7 @@ def _report(photos: list[Photo], reg: Registration, grid: Grid, target: PlanTarg
 
 
 def stitch(images: Path, plan: Path | None, flight: Path | None, camera: Path | None,
-           gsd: float | None, pose_sigma_m: float, out: Path) -> dict:
+           gsd: float | None, pose_sigma_m: float, out: Path, refine: bool = True) -> dict:
     """Build and write the mosaic; returns what mosaic.json holds."""
     times = {}
     t0 = time.perf_counter()
@@ -176,10 +181,10 @@ def stitch(images: Path, plan: Path | None, flight: Path | None, camera: Path | 
     times["load"] = time.perf_counter() - t0
     t = time.perf_counter()
     reg = register(photos, target.plane if target else None,
-                   target.extent_m if target else None, pose_sigma_m)
+                   target.extent_m if target else None, pose_sigma_m, refine=refine)
     times["register"] = time.perf_counter() - t
     t = time.perf_counter()
-    if reg.mode == "poses+features":
+    if reg.mode != "features only":
         grid = make_grid(target.extent_m, gsd or target.required_gsd_m, flip_v=True)
     else:
         prints = np.vstack([footprint(reg.maps[k], photos[k]) for k in reg.used])
@@ -213,7 +218,7 @@ def _main(argv: Sequence[str] | None) -> int:
     if args.gsd is not None and not 1e-5 <= args.gsd <= 1.0:
         raise InputError(f"--gsd {args.gsd}: must be between 1e-5 and 1 m/px")
     report = stitch(args.images, args.plan, args.flight, args.camera, args.gsd,
-                    args.pose_sigma, args.out)
+                    args.pose_sigma, args.out, refine=not args.no_refine)
     res = report["residuals_px"]["after_adjustment"]
     print(f"{PROG}: {len(report['images_used'])} photos used, "
           f"{len(report['images_rejected'])} rejected ({report['mode']}); "
