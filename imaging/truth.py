@@ -13,7 +13,9 @@ mosaic px (an affine map; bilinear, as the renderer samples it). Measured over t
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -43,10 +45,9 @@ class WindowTruth:
     """(h, w) bool: the glass (eroded)."""
 
 
-def _texture_to_mosaic(model: ChurchModel, window_index: int, plane: PlaneFrame,
-                       plane_to_pixel: np.ndarray, frame: PlaneFrame) -> np.ndarray:
+def _texture_to_mosaic(plane: PlaneFrame, plane_to_pixel: np.ndarray, frame: PlaneFrame
+                       ) -> np.ndarray:
     """Affine (3, 3): grid pixel of ``frame`` (on the glass) -> mosaic pixel."""
-    del window_index
     o = np.asarray(frame.origin)
     cols = np.column_stack((plane.to_plane(np.array([o + frame.u]))[0]
                             - plane.to_plane(np.array([o]))[0],
@@ -62,8 +63,8 @@ def window_truths(model: ChurchModel, plane: PlaneFrame, plane_to_pixel: np.ndar
     atlas = build_atlas(model, x_range_m=(0.0, 0.01), z_range_m=(0.0, 0.01))
     out = []
     for k, win in enumerate(model.windows):
-        tex_map = _texture_to_mosaic(model, k, plane, plane_to_pixel, model.glass_frame(win))
-        mask_map = _texture_to_mosaic(model, k, plane, plane_to_pixel, atlas.mask_frames[k][1])
+        tex_map = _texture_to_mosaic(plane, plane_to_pixel, model.glass_frame(win))
+        mask_map = _texture_to_mosaic(plane, plane_to_pixel, atlas.mask_frames[k][1])
         h_t, w_t = model.texture.shape[:2]
         corners = np.array([[-0.5, -0.5, 1], [w_t - 0.5, -0.5, 1], [w_t - 0.5, h_t - 0.5, 1],
                             [-0.5, h_t - 0.5, 1]]) @ tex_map.T
@@ -109,18 +110,18 @@ def _cornerness(tile: np.ndarray) -> float:
     return small / big if big > 0 else 0.0
 
 
-def tile_shifts(truth_gray: np.ndarray, mosaic_gray: np.ndarray, usable: np.ndarray
-                ) -> np.ndarray:
+def tile_shifts(truth_gray: np.ndarray, mosaic_gray: np.ndarray, usable: np.ndarray,
+                tile_px: int = TILE_PX) -> np.ndarray:
     """(n, 2) shift (dx, dy) of mosaic against truth, px, for every textured usable tile."""
     h, w = truth_gray.shape
-    window = cv2.createHanningWindow((TILE_PX, TILE_PX), cv2.CV_32F)
+    window = cv2.createHanningWindow((tile_px, tile_px), cv2.CV_32F)
     shifts = []
-    for y in range(0, h - TILE_PX + 1, TILE_PX):
-        for x in range(0, w - TILE_PX + 1, TILE_PX):
-            if not usable[y:y + TILE_PX, x:x + TILE_PX].all():
+    for y in range(0, h - tile_px + 1, tile_px):
+        for x in range(0, w - tile_px + 1, tile_px):
+            if not usable[y:y + tile_px, x:x + tile_px].all():
                 continue
-            t = truth_gray[y:y + TILE_PX, x:x + TILE_PX].astype(np.float32)
-            m = mosaic_gray[y:y + TILE_PX, x:x + TILE_PX].astype(np.float32)
+            t = truth_gray[y:y + tile_px, x:x + tile_px].astype(np.float32)
+            m = mosaic_gray[y:y + tile_px, x:x + tile_px].astype(np.float32)
             if t.std() < MIN_TILE_STD or _cornerness(t) < MIN_CORNERNESS:
                 continue
             (dx, dy), response = cv2.phaseCorrelate(t, m, window)
@@ -130,7 +131,7 @@ def tile_shifts(truth_gray: np.ndarray, mosaic_gray: np.ndarray, usable: np.ndar
 
 
 def evaluate(mosaic_rgb: np.ndarray, model: ChurchModel, plane: PlaneFrame,
-             plane_to_pixel: np.ndarray) -> dict:
+             plane_to_pixel: np.ndarray, tile_px: int = TILE_PX) -> dict:
     """Coverage, geometric error and SSIM of a mosaic over the scene's glass."""
     size = (mosaic_rgb.shape[1], mosaic_rgb.shape[0])
     glass_px = covered_px = 0
@@ -144,7 +145,7 @@ def evaluate(mosaic_rgb: np.ndarray, model: ChurchModel, plane: PlaneFrame,
         tg = cv2.cvtColor(wt.image, cv2.COLOR_RGB2GRAY)
         mg = cv2.cvtColor(mosaic, cv2.COLOR_RGB2GRAY)
         usable = wt.glass & valid
-        shifts.append(tile_shifts(tg, mg, usable))
+        shifts.append(tile_shifts(tg, mg, usable, tile_px))
         ssims.append(ssim_map(tg, mg)[usable])
     all_shifts = np.vstack(shifts) if shifts else np.zeros((0, 2))
     err = np.hypot(all_shifts[:, 0], all_shifts[:, 1])
@@ -159,3 +160,15 @@ def evaluate(mosaic_rgb: np.ndarray, model: ChurchModel, plane: PlaneFrame,
                      else None},
         "ssim": float(values.mean()) if len(values) else None,
     }
+
+
+def evaluate_dir(mosaic_dir: Path, scene_dir: Path, tile_px: int = TILE_PX) -> dict:
+    """evaluate() on a stitch-mosaic output directory (mosaic.png, mosaic.json)."""
+    from imaging.church_render import load_church
+
+    report = json.loads((Path(mosaic_dir) / "mosaic.json").read_text(encoding="utf-8"))
+    bgr = cv2.imread(str(Path(mosaic_dir) / "mosaic.png"), cv2.IMREAD_COLOR)
+    p = report["plane"]
+    plane = PlaneFrame(tuple(p["origin_m"]), tuple(p["u"]), tuple(p["v"]))
+    return evaluate(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), load_church(scene_dir), plane,
+                    np.array(report["plane_to_pixel"]), tile_px)
