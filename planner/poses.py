@@ -11,7 +11,8 @@ The cost (dimensionless, lower is better) is the sum of the shares of each allow
 budget a pose uses: worst GSD / max GSD (P3), view angle / max view angle (P2), plus a
 robustness term ``1 - min(1, m / position_tolerance)`` where ``m`` is the smaller of
 the metric margins (P1 clearance, cell-in-image slack): a pose that would break a
-constraint when the vehicle hovers ``settle_position_m`` off is worse than one that
+constraint when the vehicle hovers ``position_tolerance`` off (the pipeline passes the
+larger of ``settle_position_m`` and ``expected_hover_error_m``) is worse than one that
 would not. The thesis's ``f = d - a`` adds meters to a cosine that varies by 0.06 over
 the allowed angles, so the angle never matters, and it ignores both robustness and the
 actual resolution.
