@@ -521,13 +521,13 @@ class Flight:
         if state.armed:
             raise _Abort(Outcome.REFUSED, "the vehicle is already armed; land and disarm it "
                                           "before starting a mission")
+        if self.options.camera_check:
+            self._check_camera()  # before the estimate's wait: it can take a minute
         if not self.telemetry.position_valid():
             self._note("waiting for the vehicle's position estimate")
             got = self._wait(lambda s: self.telemetry.position_valid(s), v.arm_timeout_s)
             if got is None:
                 self._probe_arming()
-        if self.options.camera_check:
-            self._check_camera()
         self.log.event("preflight_ok", battery_percent=state.battery_percent)
 
     def _read_params(self, names: tuple[str, ...]) -> dict[str, float | None]:
