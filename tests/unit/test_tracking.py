@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from link.tracking import SegmentTrack, cross_track_m
+from link.tracking import SegmentTrack, SegmentWatch, cross_track_m
 
 A, B = (0.0, 0.0, -3.0), (4.0, 0.0, -3.0)
 
@@ -33,3 +33,24 @@ def test_segment_track_keeps_worst_and_mean() -> None:
     assert track.max_m == pytest.approx(0.3)
     assert track.mean_m == pytest.approx(0.2)
     assert math.isclose(SegmentTrack(0, A, B).mean_m, 0.0)
+
+
+def test_segment_watch_waits_for_the_arrival_after_the_motion() -> None:
+    watch = SegmentWatch(SegmentTrack(1, A, B), end_s=10.0, limit_m=0.45, arrive_m=0.2)
+    assert not watch.offer((2.0, 0.1, -3.0), now_s=5.0)  # under way, on the line
+    assert not watch.offer((3.5, 0.0, -3.0), now_s=10.5)  # motion over, 0.5 m short
+    assert not watch.arrived
+    assert watch.offer((3.9, 0.0, -3.0), now_s=11.0)  # within 0.2 m of the end
+    assert watch.arrived and not watch.off_track
+
+
+def test_segment_watch_off_track_only_once_it_was_near_the_line() -> None:
+    watch = SegmentWatch(SegmentTrack(1, A, B), end_s=10.0, limit_m=0.45, arrive_m=0.2)
+    # still catching up with the previous motion, 0.9 m off: not this segment's fault
+    assert not watch.offer((0.0, 0.9, -3.0), now_s=0.1)
+    assert not watch.offer((0.5, 0.3, -3.0), now_s=0.5)  # now near the line
+    assert watch.offer((1.0, 0.5, -3.0), now_s=1.0)  # and then 0.5 m off it
+    assert watch.off_track
+    # take-off and return are not planned segments: never off the track
+    free = SegmentWatch(SegmentTrack(-1, A, B), end_s=1.0, limit_m=None, arrive_m=0.2)
+    assert not free.offer((1.0, 2.0, -3.0), now_s=0.5) and not free.off_track
