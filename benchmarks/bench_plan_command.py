@@ -97,17 +97,18 @@ def demo_case() -> Path:
     return REPO / "configs" / "demo.yaml"
 
 
-def _env() -> dict[str, str]:
+def _env(tree: Path = REPO) -> dict[str, str]:
     env = dict(os.environ)
-    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
     return env
 
 
-def whole_command(config: Path, plot: bool, out: Path) -> float:
-    """Wall seconds of one ``plan-mission`` process, start to exit."""
+def whole_command(config: Path, plot: bool, out: Path, tree: Path = REPO) -> float:
+    """Wall seconds of one ``plan-mission`` process (of the code in ``tree``), start to
+    exit."""
     argv = [sys.executable, "-m", "planner.cli", "--config", str(config), "--out", str(out)]
     t = time.perf_counter()
-    done = subprocess.run(argv + (["--plot"] if plot else []), env=_env(), cwd=REPO,
+    done = subprocess.run(argv + (["--plot"] if plot else []), env=_env(tree), cwd=tree,
                           capture_output=True, text=True)
     wall = time.perf_counter() - t
     if done.returncode != 0:
@@ -205,12 +206,42 @@ def _peak_mb(config: Path, out: Path) -> float:
     return int(report.read_text()) / 1024
 
 
+def compare(tree: Path, repeats: int, case: str) -> int:
+    """Whole-command medians of this code and of ``tree``'s, runs alternating."""
+    cases = {"big": big_case, "demo": demo_case}
+    names = ("big", "demo") if case == "both" else (case,)
+    tmp = Path(tempfile.mkdtemp(prefix="bench_plan_"))
+    print(f"load average {os.getloadavg()[0]:.1f}; medians of {repeats}, runs alternating")
+    print(f"| case | --plot | this tree s | {tree} s | ratio |")
+    print("|---|:-:|---:|---:|---:|")
+    try:
+        for name in names:
+            config = cases[name]()
+            for plot in (False, True):
+                ours, theirs = [], []
+                for _ in range(repeats):
+                    ours.append(whole_command(config, plot, tmp / "ours"))
+                    theirs.append(whole_command(config, plot, tmp / "theirs", tree))
+                a, b = statistics.median(ours), statistics.median(theirs)
+                print(f"| {name} | {'yes' if plot else 'no'} | {a:.2f} | {b:.2f} | "
+                      f"{a / b:.2f} |", flush=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+    return 0
+
+
 def main() -> int:
     """Run the cases and print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--case", choices=("big", "demo", "both"), default="both")
+    parser.add_argument("--against", type=Path, default=None, metavar="TREE",
+                        help="only the whole command, alternating with the code in TREE "
+                        "(e.g. `git archive main | tar -x -C /tmp/main`): ratios in one run")
     args = parser.parse_args()
+    if args.against is not None:
+        return compare(args.against.resolve(), args.repeats, args.case)
     cases = {"big": big_case, "demo": demo_case}
     names = ("big", "demo") if args.case == "both" else (args.case,)
     tmp = Path(tempfile.mkdtemp(prefix="bench_plan_"))

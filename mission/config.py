@@ -255,8 +255,8 @@ class CloudSource:
     demo_scene_seed: int | None = field(default=None, metadata=_spec(
         "int", lo=0, optional=True, doc="generate the demo scene here if the file is absent"))
     max_points: int = whole("the memory budget: a cloud with more points is refused before "
-                            "it is read (plan-mission peaks near 125 B per point)", lo=1,
-                            default=12_000_000)
+                            "it is read (plan-mission peaks near 100 MB + 60 B per point: "
+                            "25 M points stay under 2 GB)", lo=1, default=25_000_000)
 
 
 @dataclass(frozen=True, slots=True)
