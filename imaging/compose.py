@@ -8,12 +8,14 @@ grid), and OpenCV's multi-band blender hides the seams.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from imaging.adjust import apply_h
+from imaging.features import WORKERS
 from imaging.image_set import Photo
 from imaging.register import Registration, footprint
 
@@ -84,29 +86,33 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
                                     EDGE_PX))
         mask = np.zeros((lh, lw), np.uint8)
         cv2.fillConvexPoly(mask, np.round(poly * 16).astype(np.int32), 1, cv2.LINE_8, 4)
-        inside = mask.astype(bool)
+        c0, r0, w, h = cv2.boundingRect(mask)
+        if w == 0 or h == 0:
+            continue
+        roi = (slice(r0, r0 + h), slice(c0, c0 + w))
         centre = poly.mean(axis=0)
-        dist = (cols - centre[0]) ** 2 + (rows - centre[1]) ** 2
-        take = inside & (dist < best)
-        best[take] = dist[take]
-        label[take] = k
-        count += mask
+        dist = (cols[roi] - centre[0]) ** 2 + (rows[roi] - centre[1]) ** 2
+        take = mask[roi].astype(bool) & (dist < best[roi])
+        best[roi][take] = dist[take]
+        label[roi][take] = k
+        count[roi] += mask[roi]
     blender = cv2.detail_MultiBandBlender(0, BANDS)
     blender.prepare((0, 0, grid.width_px, grid.height_px))
-    fed = 0
-    for k in reg.used:
+
+    def prepared(k: int) -> tuple[np.ndarray, np.ndarray, tuple[int, int]] | None:
+        """Photo k decoded, warped into its rectangle of the mosaic, with its seam mask."""
         corners = apply_h(to_mosaic[k], footprint(np.eye(3), photos[k]))
         x0, y0 = np.maximum(np.floor(corners.min(axis=0)).astype(int), 0)
         x1 = min(int(np.ceil(corners[:, 0].max())) + 1, grid.width_px)
         y1 = min(int(np.ceil(corners[:, 1].max())) + 1, grid.height_px)
         if x1 <= x0 or y1 <= y0:
-            continue
+            return None
         ly0, lx0 = y0 // r, x0 // r
         cell = (label[ly0:-(-y1 // r), lx0:-(-x1 // r)] == k).astype(np.uint8)
         seam = np.repeat(np.repeat(cell, r, axis=0), r, axis=1)
         seam = seam[y0 - ly0 * r:y1 - ly0 * r, x0 - lx0 * r:x1 - lx0 * r]
         if not seam.any():
-            continue
+            return None
         shift = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1.0]])
         poly = _shrink(corners, EDGE_PX) - (x0, y0)
         edge = np.zeros((y1 - y0, x1 - x0), np.uint8)
@@ -114,13 +120,21 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
         bgr = cv2.imdecode(np.fromfile(photos[k].path, np.uint8), cv2.IMREAD_COLOR)
         warped = cv2.warpPerspective(bgr, shift @ to_mosaic[k], (x1 - x0, y1 - y0),
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-        blender.feed(warped.astype(np.int16), (seam & edge) * 255, (int(x0), int(y0)))
-        fed += 1
+        return warped.astype(np.int16), (seam & edge) * 255, (int(x0), int(y0))
+
+    fed = 0
+    # decoding and warping (OpenCV, GIL released) overlap with feeding the blender
+    with ThreadPoolExecutor(WORKERS) as pool:
+        for item in pool.map(prepared, reg.used):
+            if item is not None:
+                blender.feed(*item)
+                fed += 1
     if fed == 0:
         empty = np.zeros((grid.height_px, grid.width_px, 3), np.uint8)
         return Composite(empty, np.zeros(empty.shape[:2], bool), count)
     result, result_mask = blender.blend(None, None)
-    image = cv2.cvtColor(np.clip(result, 0, 255).astype(np.uint8), cv2.COLOR_BGR2RGB)
+    np.clip(result, 0, 255, out=result)
+    image = cv2.cvtColor(result.astype(np.uint8), cv2.COLOR_BGR2RGB)
     valid = result_mask > 0
     image[~valid] = 0
     return Composite(image, valid, count)
