@@ -95,3 +95,13 @@ def test_bad_options(tmp_path: Path, args: list[str], text: str):
                8.0, None)
     done = _stitch(str(tmp_path), *args, "-o", str(tmp_path / "out"))
     _one_error_line(done, text)
+
+
+def test_render_images_needs_a_dry_run_log(tmp_path: Path):
+    done = subprocess.run([sys.executable, "-m", "imaging.render_cli", str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        f"render-images: error: {tmp_path / 'sim_state.jsonl'}: missing (render-images needs a "
+        "fly-mission --dry-run log directory)"]
+    assert not (tmp_path / "images").exists()
