@@ -1,11 +1,13 @@
 """The demo church photographed from its analytic geometry: no point cloud involved.
 
-Each pixel's ray is intersected with the window wall (plane y = wall), the glass planes
-behind it and every obstacle in front (pillars, chandelier ring and rods, pews). A ray
-through a window opening that misses the glass hits the reveal; one outside every opening
-hits the masonry. The glass takes the scene's stained-glass texture by one homography per
-window (bilinear), so the photograph of the glass is exact to the texture's own mapping.
-The torus of the chandelier is drawn as 64 straight tube segments (chord error 1 mm).
+The window wall (plane y = wall) is a masonry atlas; each window's outline is a mask on
+the wall plane (the opening) and on the glass plane behind it; the glass carries the
+scene's stained-glass texture. All three are planes, so each is warped into the photograph
+by its exact plane-to-image homography (bilinear): a pixel inside an opening shows the
+glass where the glass outline also covers it and the reveal where it does not; outside
+every opening, the masonry. Obstacles in front (pillars, chandelier ring and rods, pews)
+are ray-traced inside their projected bounding boxes and drawn where nearer. The torus of
+the chandelier is drawn as 64 straight tube segments (chord error 1 mm).
 """
 
 from __future__ import annotations

@@ -124,12 +124,3 @@ def plane_to_image(plane: PlaneFrame, pose: CameraPose, intr: Intrinsics) -> np.
     cols = np.column_stack((r @ np.asarray(plane.u), r @ np.asarray(plane.v),
                             r @ np.asarray(plane.origin) + t))
     return intr.matrix @ cols
-
-
-def intersect_plane(origin: np.ndarray, directions: np.ndarray, point: np.ndarray,
-                    normal: np.ndarray) -> np.ndarray:
-    """Ray parameter t (...,) where origin + t * direction meets the plane (inf if parallel)."""
-    denom = directions @ normal
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = ((np.asarray(point) - origin) @ normal) / denom
-    return np.where(np.abs(denom) > 1e-12, t, np.inf)
