@@ -16,10 +16,10 @@ import numpy as np
 
 from mission.errors import InputError
 
-REDUCTION = 8
-"""Features are found on the image decoded at 1/REDUCTION per side (libjpeg's own scaling):
-at 1/8 the demo's error against the truth is 0.21 px median, 0.73 px max (1/4: 0.15 and
-0.43 px) for a third of the registration time."""
+REDUCTION = 4
+"""Features are found on the image decoded at 1/REDUCTION per side (libjpeg's own scaling).
+1/8 registers the demo in a third of the time, but with 3 cm pose noise its worst tile was
+off by 103 px against 18 px at 1/4 (docs/mosaic.md)."""
 _REDUCED_FLAG = {1: cv2.IMREAD_GRAYSCALE, 2: cv2.IMREAD_REDUCED_GRAYSCALE_2,
                  4: cv2.IMREAD_REDUCED_GRAYSCALE_4, 8: cv2.IMREAD_REDUCED_GRAYSCALE_8}
 MAX_FEATURES = 2500
