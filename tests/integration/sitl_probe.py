@@ -19,6 +19,8 @@ from pymavlink import mavutil  # noqa: E402
 MASK_POS_YAW = 2552
 CAMERA_PARAMS = {"ardupilot": ("CAM1_TYPE",), "px4": ("TRIG_MODE", "TRIG_INTERFACE")}
 """The parameters that say whether each autopilot has a camera (either needs a reboot)."""
+INT_TYPES = frozenset(range(mavutil.mavlink.MAV_PARAM_TYPE_UINT8,
+                            mavutil.mavlink.MAV_PARAM_TYPE_INT32 + 1))
 
 
 class Vehicle(Protocol):
@@ -110,7 +112,7 @@ class Probe:
         self.pump(self.sitl.wall_s(2.0))
         for _, msg in self.log[start:]:
             if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
-                if msg.param_type <= 6 and self.sitl.autopilot == "px4":  # byte-wise int
+                if msg.param_type in INT_TYPES and self.sitl.autopilot == "px4":  # byte-wise
                     return struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
                 return msg.param_value
         return None

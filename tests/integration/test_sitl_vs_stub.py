@@ -44,6 +44,7 @@ def test_camera_answers_of_the_stub_are_the_real_ones(autopilot: str, camera: bo
     ready = autopilot == "px4" and camera
     with running_sitl(autopilot, SLOT[autopilot, camera], camera=camera, ready=ready) as sitl:
         real = _answers(sitl)
+    assert sitl.proc.poll() is not None and not sitl.workdir.exists(), "stopped, cleaned"
     with running_stub(autopilot, *STUB_ARGS[autopilot, camera]) as stub:
         simulated = _answers(stub)
     assert real == simulated
