@@ -44,7 +44,7 @@ from tests.integration.sitl import (
 )
 
 pytestmark = [pytest.mark.integration, skip_without_sitl()]
-TEST_TIMEOUT_S = 150
+TEST_TIMEOUT_S = 300  # PX4 SIH lockstep slows to 2-3x real time on a loaded machine
 
 ROOT = Path(__file__).resolve().parents[2]
 SITL_PATH = Path(__file__).parent / "data" / "sitl_path.csv"
@@ -138,7 +138,7 @@ def sitl_flight(sitl: Sitl, tmp_path_factory: pytest.TempPathFactory
     log_dir = tmp / "log"
     done = subprocess.run(
         fly_cmd(log_dir, *_fly_args(sitl), config=VEHICLE_YAML,
-                path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=120)
+                path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=240)
     return done, log_dir
 
 
@@ -187,10 +187,10 @@ def test_ctrl_c_mid_mission_lands(sitl: Sitl, tmp_path: Path):
     client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=VEHICLE_YAML,
                            path=SITL_PATH), stdout=tmp_path / "out")
     try:
-        wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"), 60,
+        wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"), 150,
                    "the first capture")
         client.send_signal(signal.SIGINT)
-        code = client.wait(timeout=60)
+        code = client.wait(timeout=120)
     finally:
         stop(client)
     assert code == EXIT_INTERRUPTED, (tmp_path / "out").read_text()[-3000:]
@@ -211,7 +211,7 @@ def test_sigkill_then_resume_completes(sitl: Sitl, tmp_path: Path):
                    stdout=tmp_path / "first.out")
     try:
         wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"
-                                   and r["index"] == 1), 60, "the second capture")
+                                   and r["index"] == 1), 150, "the second capture")
         os.kill(client.pid, signal.SIGKILL)
         client.wait(timeout=5)
     finally:
@@ -220,10 +220,10 @@ def test_sigkill_then_resume_completes(sitl: Sitl, tmp_path: Path):
     assert first[-1]["event"] != "session_end", "killed, not ended"
     done_rows = {r["row"] for r in logged_captures(first)}
     assert done_rows >= {1, 2}
-    wait_disarmed(sitl, 60)  # the client refuses a vehicle that is already armed
+    wait_disarmed(sitl, 120)  # the client refuses a vehicle that is already armed
     resumed = subprocess.run(
         fly_cmd(log_dir, *_fly_args(sitl), "--resume", str(log_dir), config=config,
-                path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=120)
+                path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
     records = flight_records(log_dir)
     counts = Counter(r["row"] for r in logged_captures(records))
