@@ -169,7 +169,8 @@ def wait_ready(sitl: Sitl, timeout_s: float) -> float:
 
 
 def _watch_until_ready(conn, sitl: Sitl, timeout_s: float) -> float:
-    deadline = time.monotonic() + timeout_s
+    started = time.monotonic()
+    deadline = started + timeout_s
     next_heartbeat = 0.0
     requested = False
     prearm_since_ms: int | None = None
@@ -194,6 +195,8 @@ def _watch_until_ready(conn, sitl: Sitl, timeout_s: float) -> float:
             requested = True
         elif kind == "EKF_STATUS_REPORT":
             ekf_ok = bool(msg.flags & EKF_POS_HORIZ_ABS) and not msg.flags & EKF_CONST_POS_MODE
+        elif kind == "ATTITUDE":
+            _check_own_vehicle(sitl, int(msg.time_boot_ms), now - started)
         elif kind == "SYS_STATUS" and "ATTITUDE" in conn.messages:
             boot_ms = int(conn.messages["ATTITUDE"].time_boot_ms)  # SYS_STATUS has no time
             if not msg.onboard_control_sensors_health & PREARM_CHECK_BIT or not ekf_ok:
@@ -204,6 +207,16 @@ def _watch_until_ready(conn, sitl: Sitl, timeout_s: float) -> float:
                 return boot_ms / 1000.0
     raise RuntimeError(f"{sitl.autopilot} SITL instance {sitl.instance} not armable within"
                        f" {timeout_s:g} s")
+
+
+def _check_own_vehicle(sitl: Sitl, boot_ms: int, wall_since_start_s: float) -> None:
+    """Refuse a vehicle that booted long before ours: another run's SITL on this instance
+    (same ports) answers instead of the one we started (seen when two runs shared a base)."""
+    if boot_ms / 1000.0 > (wall_since_start_s + 5.0) * sitl.speedup * 1.5 + 10.0:
+        raise RuntimeError(
+            f"a vehicle that booted {boot_ms / 1000:.0f} s ago answers on port {sitl.port}: "
+            f"SITL instance {sitl.instance} is in use by another run (set "
+            f"{INSTANCE_BASE_ENV} to a free range)")
 
 
 def set_param(sitl: Sitl, name: str, value: int, timeout_s: float = 10.0) -> None:

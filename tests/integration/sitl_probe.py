@@ -109,7 +109,7 @@ class Probe:
         """PARAM_REQUEST_READ by name; the value as the autopilot encodes it."""
         start = len(self.log)
         self.m.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
-        self.pump(self.sitl.wall_s(2.0))
+        self.sim_wait(2.0)  # on the vehicle's clock: a loaded PX4 runs far below its speed-up
         for _, msg in self.log[start:]:
             if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
                 if msg.param_type in INT_TYPES and self.sitl.autopilot == "px4":  # byte-wise

@@ -39,9 +39,10 @@ def _answers(vehicle) -> dict[str, object]:
 @pytest.mark.parametrize(("autopilot", "camera"), list(STUB_ARGS),
                          ids=[f"{a}-{'camera' if c else 'no-camera'}" for a, c in STUB_ARGS])
 def test_camera_answers_of_the_stub_are_the_real_ones(autopilot: str, camera: bool):
-    # Asked at boot, except PX4 with its trigger: before its estimate is ready it acks
-    # DO_DIGICAM_CONTROL but confirms nothing (seen on the real SITL).
-    ready = autopilot == "px4" and camera
+    # ArduPilot is asked at boot. PX4 only once armable: early in its boot it answers both
+    # camera commands FAILED and no parameter, and its trigger confirms nothing before its
+    # estimate is ready (both seen on the real SITL).
+    ready = autopilot == "px4"
     with running_sitl(autopilot, SLOT[autopilot, camera], camera=camera, ready=ready) as sitl:
         real = _answers(sitl)
     assert sitl.proc.poll() is not None and not sitl.workdir.exists(), "stopped, cleaned"
