@@ -8,7 +8,8 @@ Sequence (issue 5; notes sections 1, 2, 8, 9):
    bind to its system and components, tell PX4 from ArduPilot by ``autopilot``.
 2. Ask for telemetry with SET_MESSAGE_INTERVAL; wait for the local position.
 3. Pre-flight: the mission's duration against ``battery_budget_s``, the battery above
-   ``battery_min_percent``, a valid position estimate (STATUSTEXT reasons reported).
+   ``battery_min_percent``, a valid position estimate (STATUSTEXT reasons reported),
+   a camera that can take and confirm a photograph (``link.camera_check``).
 4. Take off to the first row.
    - PX4: stream setpoints at the take-off point, switch to OFFBOARD, arm, then climb
      by moving the setpoint. This keeps one mode for the whole flight, the climb obeys
@@ -17,9 +18,12 @@ Sequence (issue 5; notes sections 1, 2, 8, 9):
      It is also what PX4's own offboard examples do (stream, switch, arm).
    - ArduPilot: GUIDED, arm, NAV_TAKEOFF to the first row's height (a position target
      would replace the takeoff), then stream setpoints from the reached pose.
-5. Fly the rows: the setpoint moves along each segment (``mission.trajectory``); at a
-   capture row wait until settled (position, speed and yaw from telemetry), hover
-   ``hold_s``, trigger, confirm, log, continue.
+5. Fly the rows: the setpoint moves along each segment (``mission.trajectory``, with
+   feed-forward as configured), the cross-track error is tracked (``link.tracking``)
+   and the next segment waits for the arrival; at a capture row hover ``hold_s``,
+   trigger at the best moment of the capture window (``link.capture_policy``),
+   confirm, log, continue. Then the captures still missing get second chances, back
+   along the path's rows.
 6. Return to the start and land (or hover there: ``end_action``).
 
 On a failure the vehicle is left in a safe state: holding and then landing when in
@@ -29,15 +33,11 @@ lands at once. Library code: it never prints (the ``Reporter`` does) and never e
 
 from __future__ import annotations
 
-import enum
-import hashlib
 import math
 import os
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Protocol
 
 from link import autopilots, camera_check, wire
@@ -48,7 +48,16 @@ from link.commands import CommandDenied, Commander, LinkTimeout, params
 from link.estimate import PREFERRED_SOURCE
 from link.flight_log import FlightLog
 from link.offboard import Setpoint, SetpointStream
-from link.telemetry import STREAM_RATES_HZ, Telemetry, VehicleState
+from link.results import (
+    CaptureRecord,
+    FlightOptions,
+    FlightResult,
+    MissingCapture,
+    MissReason,
+    Outcome,
+    path_digest,
+)
+from link.telemetry import STREAM_RATES_HZ, UNUSED_STREAMS, Telemetry, VehicleState
 from link.tracking import SegmentTrack, SegmentWatch, cross_track_m
 from mission.config import VehicleConfig
 from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
@@ -58,7 +67,9 @@ from mission.trajectory import SegmentMotion, plan_timing, segment_motion
 PRESTREAM_S = 1.0
 """Setpoints stream this long (>= 20 samples at 20 Hz) before OFFBOARD is requested."""
 MODE_CONFIRM_S = 3.0
-"""The heartbeat must show a commanded mode within this (MAVSDK's offboard rule)."""
+"""The heartbeat must show a commanded mode within this (MAVSDK's offboard rule)..."""
+MODE_TRIES = 3
+"""...else the mode is commanded again, this many times in all."""
 CAMERA_DISCOVERY_S = 2.0
 """Listen this long after connecting for a camera component's heartbeat."""
 HOLD_SETTLE_S = 5.0
@@ -86,66 +97,13 @@ ARM_RETRY_S = 1.0
 HEARTBEAT_PERIOD_S = 1.0
 """Our GCS heartbeat period."""
 TRACK_RECOVER_S = 10.0
-"""Off the track beyond max_cross_track_m: the vehicle must be back near it within this."""
+"""Off the track beyond max_cross_track_m: hold at most this long for it to come back."""
 ARRIVE_TIMEOUT_S = 5.0
 """After a motion ends, wait at most this for the vehicle to arrive before going on."""
 TRACK_BACK_SHARE = 2.0 / 3.0
 """...and back within this share of max_cross_track_m (below it: no hold-resume chatter)."""
 CAPTURE_WAIT_MARGIN_S = 2.0
 """The capture window's wait ends this long after the window (no position at all)."""
-
-
-class Outcome(enum.Enum):
-    """How a flight ended."""
-
-    COMPLETED = "completed"  # every capture confirmed, vehicle landed (or hovering)
-    INCOMPLETE = "incomplete"  # flew, but some captures are missing
-    REFUSED = "refused"  # the vehicle refused or failed a command or check
-    LINK_LOST = "link_lost"  # the vehicle went silent
-    INTERRUPTED = "interrupted"  # Ctrl-C
-
-
-@dataclass(frozen=True, slots=True)
-class CaptureRecord:
-    """One confirmed image: where it was planned and where the vehicle was."""
-
-    index: int  # position among the path's captures (tour order), from 0
-    row: int
-    planned: CloudPose
-    actual: CloudPose | None
-    position_error_m: float | None
-    yaw_error_rad: float | None
-    time_s: float
-    image_index: int
-    attempts: int
-    speed_m_s: float | None = None  # at the trigger
-    accuracy_m: float | None = None  # the estimator's own, at the trigger
-    tolerance_m: float | None = None  # the error this capture was allowed
-
-
-@dataclass(frozen=True, slots=True)
-class MissingCapture:
-    """A capture that could not be taken."""
-
-    index: int
-    row: int
-    reason: str
-
-
-@dataclass(frozen=True, slots=True)
-class FlightResult:
-    """What the flight did; the CLI turns it into a summary and an exit code."""
-
-    outcome: Outcome
-    message: str
-    captures: tuple[CaptureRecord, ...]
-    missing: tuple[MissingCapture, ...]
-    planned_captures: int
-    skipped_captures: int  # already done in an earlier session (--resume)
-    track: tuple[CloudPose, ...]
-    vehicle_left: str  # "landed", "hovering", "holding", "unknown" or "on the ground"
-    autopilot: str
-    flight_time_s: float
 
 
 class Reporter(Protocol):
@@ -180,26 +138,6 @@ class _LinkLost(Exception):
 
 class _LowBattery(Exception):
     """Battery below battery_min_percent, or battery_budget_s of flight used."""
-
-
-@dataclass(frozen=True, slots=True)
-class FlightOptions:
-    """How to fly: the link, where to log, which captures are already done."""
-
-    connection: str
-    log_dir: Path
-    done_rows: frozenset[int] = frozenset()
-    signing_key: bytes | None = None
-    system_id: int | None = None  # fly only this system (None: the only vehicle heard)
-    camera_check: bool = True  # refuse before arming when the vehicle has no camera
-    session_info: dict = field(default_factory=dict)
-
-
-def path_digest(path: MissionPath) -> str:
-    """sha256 of the path's rows (to match a resumed log to its path)."""
-    text = "\n".join(f"{r.x_m:.4f},{r.y_m:.4f},{r.z_m:.4f},{r.yaw_rad:.6f},{r.hold_s:.3f},"
-                     f"{int(r.capture)}" for r in path.rows)
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _pose_dict(pose: CloudPose | None) -> dict | None:
@@ -324,14 +262,19 @@ class Flight:
                 skipped_captures=skipped, track=self._flown_track(),
                 vehicle_left=self._vehicle_left,
                 autopilot=self._flavour.name if self._flavour else "unknown",
-                flight_time_s=flight_time)
+                flight_time_s=flight_time,
+                max_cross_track_m=max((t.max_m for t in self._segments), default=None),
+                track_holds=self._track_holds)
             log.event("session_end", outcome=outcome.value, message=message,
                       captures=len(self._captures), missing=[m.row for m in self._missing],
                       vehicle_left=self._vehicle_left,
                       wire={"received": link.stats.received, "sent": link.stats.sent,
                             "bad_data": link.stats.bad_data, "foreign": link.stats.foreign},
                       setpoints_sent=self.stream.sent,
-                      client_cpu_s=round(_cpu_s() - cpu_start, 3))
+                      client_cpu_s=round(_cpu_s() - cpu_start, 3),
+                      max_cross_track_m=(None if result.max_cross_track_m is None
+                                         else round(result.max_cross_track_m, 4)),
+                      track_holds=self._track_holds)
             link.close()
             log.close()
         return result
@@ -467,7 +410,8 @@ class Flight:
 
     def _pause(self, duration_s: float) -> None:
         """Wait ``duration_s`` of the vehicle's clock, still watching everything."""
-        self.telemetry.wait_for(lambda _s: False, duration_s, poll=self._poll)
+        self.telemetry.wait_for(lambda _s: False, duration_s, poll=self._poll,
+                                wall_floor=False)
 
     # ================================================================== connecting
 
@@ -548,6 +492,13 @@ class Flight:
                 self.log.event("stream_refused", stream=stream.name, result=error.result.name)
             except LinkTimeout:
                 self.log.event("stream_unanswered", stream=stream.name)
+        if self._flavour is autopilots.PX4:
+            for stream in UNUSED_STREAMS:
+                try:
+                    self.commander.send(wire.Command.SET_MESSAGE_INTERVAL,
+                                        params(int(stream), -1), retries=0)
+                except (CommandDenied, LinkTimeout):
+                    self.log.event("stream_not_stopped", stream=stream.name)
 
     # ================================================================== pre-flight
 
@@ -570,13 +521,13 @@ class Flight:
         if state.armed:
             raise _Abort(Outcome.REFUSED, "the vehicle is already armed; land and disarm it "
                                           "before starting a mission")
+        if self.options.camera_check:
+            self._check_camera()  # before the estimate's wait: it can take a minute
         if not self.telemetry.position_valid():
             self._note("waiting for the vehicle's position estimate")
             got = self._wait(lambda s: self.telemetry.position_valid(s), v.arm_timeout_s)
             if got is None:
                 self._probe_arming()
-        if self.options.camera_check:
-            self._check_camera()
         self.log.event("preflight_ok", battery_percent=state.battery_percent)
 
     def _read_params(self, names: tuple[str, ...]) -> dict[str, float | None]:
@@ -659,13 +610,21 @@ class Flight:
         return "; ".join(dict.fromkeys(self._texts[-3:]))
 
     def _set_mode(self, name: str) -> None:
+        """Command mode ``name`` and see it in the heartbeat; an accepted change the
+        heartbeat does not show is commanded again (MODE_TRIES in all): after an outage
+        on a lossy, loaded link the vehicle's 1 Hz heartbeat or its switch can lag, and
+        that ended flights `refused` (docs/reliability.md, the open problem)."""
         flavour = self._flavour
-        state = self.telemetry.state()
-        flavour.set_mode(self.commander, name, state.armed)
-        got = self._wait(lambda s: flavour.in_mode(s.custom_mode, name), MODE_CONFIRM_S)
-        if got is None:
-            raise _Abort(Outcome.REFUSED, f"the vehicle accepted {name} but its heartbeat "
-                                          f"does not show it after {MODE_CONFIRM_S:g} s")
+        for attempt in range(MODE_TRIES):
+            flavour.set_mode(self.commander, name, self.telemetry.state().armed)
+            got = self._wait(lambda s: flavour.in_mode(s.custom_mode, name), MODE_CONFIRM_S)
+            if got is not None:
+                return
+            self.log.event("mode_not_shown", mode=name, attempt=attempt + 1,
+                           time_s=self.clock.now_s())
+        raise _Abort(Outcome.REFUSED, f"the vehicle accepted {name} but its heartbeat "
+                                      f"does not show it after {MODE_TRIES} tries of "
+                                      f"{MODE_CONFIRM_S:g} s")
 
     def _take_off(self) -> None:
         v = self.vehicle
@@ -793,12 +752,14 @@ class Flight:
             return s.pose is not None and cross_track_m(
                 (s.pose.north_m, s.pose.east_m, s.pose.down_m), track.a, track.b
             ) <= v.max_cross_track_m * TRACK_BACK_SHARE
-        if self._wait(back, TRACK_RECOVER_S) is None:
-            raise _Abort(Outcome.REFUSED, f"the vehicle stayed more than "
-                                          f"{v.max_cross_track_m:g} m off the planned "
-                                          f"segment to row {track.row} for "
-                                          f"{TRACK_RECOVER_S:g} s")
         self._track_holds += 1
+        if self._wait(back, TRACK_RECOVER_S) is None:
+            # holding on the line is all a hold can do: a vehicle whose hover wanders
+            # this much (PX4 SIH: 0.46 m peaks) is no safer standing than going on
+            self.log.event("track_hold_timeout", row=track.row, waited_s=TRACK_RECOVER_S,
+                           time_s=self.clock.now_s())
+            self._note(f"still off the segment to row {track.row} after "
+                       f"{TRACK_RECOVER_S:g} s of holding: going on along the line", 4)
         return _via(self.alignment.to_cloud(here))
 
     def _fly_rows(self) -> None:
@@ -837,10 +798,13 @@ class Flight:
     def _second_chances(self) -> None:
         """Before going home, revisit the captures still missing, ``capture_passes``
         times: back along the path's own rows (no unplanned segment) to the farthest
-        one, photographing each on the way. The flight is the expensive part."""
+        one, photographing each on the way. The flight is the expensive part. A capture
+        whose trigger was acked but never confirmed is not retaken (the camera may hold
+        that image; one image per capture, docs/reliability.md)."""
         here = self._reached_row
         for attempt in range(self.vehicle.capture_passes):
-            missing = sorted({m.row for m in self._missing})
+            # an unconfirmed one may be on the camera already: a retake could double it
+            missing = sorted({m.row for m in self._missing if not m.unconfirmed})
             if not missing:
                 return
             far = missing[0] if missing[0] <= here else missing[-1]
@@ -952,13 +916,15 @@ class Flight:
         policy = self._policy(row)
         state, chooser = self._choose_moment(target, policy)
         if state is None:
+            kind = MissReason.OUT_OF_TOLERANCE
             if chooser.samples == 0:
+                kind = MissReason.NO_POSITION
                 reason = f"no position from the vehicle during the {policy.window_s:g} s window"
             else:
                 reason = (f"never within the tolerance of {policy.tolerance_m:.2f} m (yaw within "
                           f"{math.degrees(policy.max_yaw_rad):.1f} deg) during the "
                           f"{policy.window_s:g} s window; best {chooser.lowest_m:.2f} m")
-            self._record_missing(k, row_index, reason)
+            self._record_missing(k, row_index, reason, kind=kind)
             return
         sample = self._sample(target, state)
         # a link loss inside raises _LinkLost; the retry at this row continues the same
@@ -995,10 +961,11 @@ class Flight:
                        sequence=result.sequence)
 
     def _record_missing(self, k: int, row_index: int, reason: str,
-                        unconfirmed: bool = False) -> None:
-        self._missing.append(MissingCapture(k, row_index, reason))
-        self.log.event("capture_missing", index=k, row=row_index, reason=reason,
-                       unconfirmed=unconfirmed, time_s=self.clock.now_s())
+                        unconfirmed: bool = False,
+                        kind: MissReason = MissReason.NOT_CONFIRMED) -> None:
+        self._missing.append(MissingCapture(k, row_index, reason, unconfirmed, kind))
+        self.log.event("capture_missing", index=k, row=row_index, kind=kind.value,
+                       reason=reason, unconfirmed=unconfirmed, time_s=self.clock.now_s())
         self._note(f"capture {k + 1} (row {row_index}) missing: {reason}", 4)
         if self.vehicle.on_missing_capture == "abort":
             raise _Abort(Outcome.INCOMPLETE, f"capture {k + 1} (row {row_index}) missing "

@@ -29,20 +29,9 @@ import threading
 
 from link import wire
 from link.commands import CommandDenied, LinkTimeout, params
-from link.flight import (
-    MODE_CONFIRM_S,
-    CaptureRecord,
-    Flight,
-    FlightOptions,
-    MissingCapture,
-    Outcome,
-    Reporter,
-    _Abort,
-    _LinkLost,
-    _pose_dict,
-    _row_pose,
-)
+from link.flight import MODE_CONFIRM_S, Flight, Reporter, _Abort, _LinkLost, _pose_dict, _row_pose
 from link.mission_transfer import MissionRejected, MissionTransfer, vehicle_items
+from link.results import CaptureRecord, FlightOptions, MissingCapture, MissReason, Outcome
 from mission.config import VehicleConfig
 from mission.frames import wrap_pi
 from mission.georef import Georef
@@ -306,8 +295,9 @@ class MissionModeFlight(Flight):
                     self._record(k, match[0], "requested")
                     continue
             self._logged.add(k)
-            self._missing.append(MissingCapture(k, row, "confirmation lost in a link "
-                                                        "outage"))
+            self._missing.append(MissingCapture(k, row, "confirmation lost in a link outage",
+                                                unconfirmed=True,
+                                                kind=MissReason.NOT_CONFIRMED))
             self.log.event("capture_unconfirmed", index=k, row=row,
                            reason="the vehicle passed this camera item while the link was "
                                   "down; its confirmation cannot be asked for again")
