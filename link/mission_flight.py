@@ -28,21 +28,13 @@ import math
 import threading
 
 from link import wire
+from link.actions import MODE_CONFIRM_S
+from link.capture_step import pose_dict, row_pose
 from link.commands import CommandDenied, LinkTimeout, params
-from link.flight import (
-    MODE_CONFIRM_S,
-    CaptureRecord,
-    Flight,
-    FlightOptions,
-    MissingCapture,
-    Outcome,
-    Reporter,
-    _Abort,
-    _LinkLost,
-    _pose_dict,
-    _row_pose,
-)
+from link.flight import Flight
 from link.mission_transfer import MissionRejected, MissionTransfer, vehicle_items
+from link.results import CaptureRecord, FlightOptions, MissingCapture, Outcome
+from link.session import Abort, LinkLost, Reporter
 from mission.config import VehicleConfig
 from mission.frames import wrap_pi
 from mission.georef import Georef
@@ -89,7 +81,7 @@ class MissionModeFlight(Flight):
                     self._images.append(event)
             elif isinstance(event, wire.MissionCurrent):
                 self._current = event.seq
-                if self._flight_start_s is not None:
+                if self.session.flight_start_s is not None:
                     self._furthest = max(self._furthest, event.seq)
             elif isinstance(event, wire.MissionItemReached):
                 self._reached.append(event.seq)
@@ -97,7 +89,7 @@ class MissionModeFlight(Flight):
     # ------------------------------------------------------------------ take-off
 
     def _take_off(self) -> None:
-        v, flavour = self.vehicle, self._flavour
+        v, flavour = self.vehicle, self.session.flavour
         self.link.listen(self._on_event)
         plan = build_mission(self.path, v, self.georef, flavour.name)
         items = vehicle_items(plan, flavour.name)
@@ -116,7 +108,7 @@ class MissionModeFlight(Flight):
         try:
             transfer.upload_and_verify(items)
         except MissionRejected as error:
-            raise _Abort(Outcome.REFUSED, f"{error}; the vehicle's mission was cleared"
+            raise Abort(Outcome.REFUSED, f"{error}; the vehicle's mission was cleared"
                          ) from None
         self.log.event("mission_uploaded", items=len(items), resends=transfer.resends,
                        camera_items=self._camera_seqs, time_s=self.clock.now_s())
@@ -126,30 +118,30 @@ class MissionModeFlight(Flight):
                                 params(int(wire.Stream.MISSION_CURRENT), 1e6))
         except (CommandDenied, LinkTimeout) as error:
             self.log.event("stream_refused", stream="MISSION_CURRENT", reason=str(error))
-        self._set_mode(flavour.control_mode if flavour.name == "ardupilot"
+        self.actions.set_mode(flavour.control_mode if flavour.name == "ardupilot"
                        else flavour.hold_mode)
-        self._arm()
-        self._airborne = True
-        self._flight_start_s = self.clock.now_s()
+        self.actions.arm()
+        self.session.airborne = True
+        self.session.flight_start_s = self.clock.now_s()
         self.commander.send(wire.Command.MISSION_START, params(0, 0))
         self.log.event("mission_started", time_s=self.clock.now_s())
-        self._check_battery = True
+        self.session.check_battery = True
 
     def _set_params(self, wanted: dict[str, tuple[float | None, bool]]) -> None:
         """Set ArduPilot parameters (None: OR in FS_OPTIONS' continue-AUTO bit), read back."""
         component = self.telemetry.autopilot_component
-        now = self._read_params(tuple(wanted))
+        now = self.session.read_params(tuple(wanted))
         for name, (value, integer) in wanted.items():
             if value is None:
                 value = float(int(now[name] or 0) | FS_OPTIONS_CONTINUE_AUTO)
             for _ in range(self.vehicle.command_retries + 1):
                 self.link.send_param_set(component, name, value, integer)
-                self._pause(self.vehicle.command_timeout_s)
+                self.session.pause(self.vehicle.command_timeout_s)
                 got = self.telemetry.param(component, name)
                 if got is not None and math.isclose(got.value(False), value, abs_tol=1e-3):
                     break
             else:
-                raise _Abort(Outcome.REFUSED, f"could not set {name} to {value:g}")
+                raise Abort(Outcome.REFUSED, f"could not set {name} to {value:g}")
             self.log.event("param_set", name=name, value=value)
 
     # ------------------------------------------------------------------ the mission
@@ -160,16 +152,16 @@ class MissionModeFlight(Flight):
         deadline = self.clock.deadline(budget_s)
         while not self._mission_over():
             if deadline.expired():
-                raise _Abort(Outcome.INCOMPLETE, "the mission did not end in time")
+                raise Abort(Outcome.INCOMPLETE, "the mission did not end in time")
             try:
-                self._wait(lambda _s: self._mission_over() or self._has_images(), 1.0)
+                self.session.wait(lambda _s: self._mission_over() or self._has_images(), 1.0)
                 self._log_images()
                 self._check_mode()
-            except _LinkLost:
+            except LinkLost:
                 self._ride_out_outage()
         self._log_images()
         self._recover_images(len(self._camera_seqs))  # every camera item has run
-        self._in_control = False
+        self.session.in_control = False
 
     def _has_image(self, index: int) -> bool:
         with self._lock:
@@ -185,19 +177,19 @@ class MissionModeFlight(Flight):
             reached = set(self._reached)
         if self._land_seq is not None:
             landing = self._land_seq in reached or self._furthest >= self._land_seq
-            return landing and not state.armed and self._flight_start_s is not None
+            return landing and not state.armed and self.session.flight_start_s is not None
         return self._last_seq in reached or (self._current is not None
                                              and self._current > self._last_seq)
 
     def _check_mode(self) -> None:
         state = self.telemetry.state()
-        mission_mode = "AUTO" if self._flavour.name == "ardupilot" else "MISSION"
-        if state.armed and not self._flavour.in_mode(state.custom_mode, mission_mode):
-            started = self._flight_start_s is not None and \
-                self.clock.now_s() - self._flight_start_s > MODE_CONFIRM_S
+        mission_mode = "AUTO" if self.session.flavour.name == "ardupilot" else "MISSION"
+        if state.armed and not self.session.flavour.in_mode(state.custom_mode, mission_mode):
+            started = self.session.flight_start_s is not None and \
+                self.clock.now_s() - self.session.flight_start_s > MODE_CONFIRM_S
             if started:
-                name = self._flavour.mode_name(state.custom_mode)
-                raise _Abort(Outcome.REFUSED, f"the vehicle left {mission_mode} for {name} "
+                name = self.session.flavour.mode_name(state.custom_mode)
+                raise Abort(Outcome.REFUSED, f"the vehicle left {mission_mode} for {name} "
                                               "(its failsafe or a pilot took over)")
 
     def _log_images(self) -> None:
@@ -213,7 +205,7 @@ class MissionModeFlight(Flight):
     def _capture_of(self, image: wire.ImageCaptured) -> int | None:
         """Which capture a confirmation is: PX4's by image index; else the next one, or a
         later one when the vehicle's progress shows it has started that camera item."""
-        if (self._flavour.name == "px4" and self._first_image is not None
+        if (self.session.flavour.name == "px4" and self._first_image is not None
                 and image.source == "camera_image_captured"):
             k = image.index - self._first_image
         elif self._image_base is not None:
@@ -236,7 +228,7 @@ class MissionModeFlight(Flight):
         row_index = self._capture_rows[k]
         row = self.path.rows[row_index]
         state = self.telemetry.state()
-        planned = _row_pose(row)
+        planned = row_pose(row)
         actual = self.alignment.to_cloud(state.pose) if state.pose is not None else None
         pos_err = yaw_err = None
         if actual is not None and how == "live":
@@ -252,7 +244,7 @@ class MissionModeFlight(Flight):
                                             yaw_error_rad=yaw_err, time_s=time_s,
                                             image_index=image.index, attempts=1))
         self.log.event("capture", index=k, row=row_index, image_index=image.index,
-                       planned=_pose_dict(planned), actual=_pose_dict(actual),
+                       planned=pose_dict(planned), actual=pose_dict(actual),
                        position_error_m=None if pos_err is None else round(pos_err, 4),
                        yaw_error_rad=None if yaw_err is None else round(yaw_err, 5),
                        time_s=round(time_s, 3), confirmation=image.source, attempts=1,
@@ -265,17 +257,17 @@ class MissionModeFlight(Flight):
         v = self.vehicle
         lost_at = self.clock.now_s()
         self.log.event("link_lost", time_s=lost_at, current=self._current)
-        self._note("link lost: the vehicle flies its mission on; waiting", 4)
+        self.session.note("link lost: the vehicle flies its mission on; waiting", 4)
         back = self.telemetry.wait_for(
             lambda _s: (self.telemetry.silence_s() or 0.0) < v.heartbeat_timeout_s / 2,
-            v.link_loss_abort_s, poll=self._drain_changes)
+            v.link_loss_abort_s, poll=self.session.drain_changes)
         if back is None:
-            raise _Abort(Outcome.LINK_LOST, f"link lost for {v.link_loss_abort_s:g} s; the "
+            raise Abort(Outcome.LINK_LOST, f"link lost for {v.link_loss_abort_s:g} s; the "
                                             "vehicle flies its mission alone")
-        self._pause(min(2.0, v.heartbeat_timeout_s))  # MISSION_CURRENT and images arrive
+        self.session.pause(min(2.0, v.heartbeat_timeout_s))  # MISSION_CURRENT and images arrive
         self.log.event("link_recovered", time_s=self.clock.now_s(), current=self._current,
                        lost_s=round(self.clock.now_s() - lost_at, 2))
-        self._note(f"link back; the vehicle is at mission item {self._current}")
+        self.session.note(f"link back; the vehicle is at mission item {self._current}")
         current = self._current if self._current is not None else 0
         self._recover_images(sum(1 for nav in self._camera_navs if nav < current))
         self._log_images()
@@ -287,7 +279,7 @@ class MissionModeFlight(Flight):
             if k in self._logged:
                 continue
             row = self._capture_rows[k]
-            if self._flavour.name == "px4" and self._first_image is not None:
+            if self.session.flavour.name == "px4" and self._first_image is not None:
                 index = self._first_image + k
                 try:
                     self.commander.send(wire.Command.REQUEST_MESSAGE,
@@ -295,7 +287,7 @@ class MissionModeFlight(Flight):
                                         component_id=self.camera.component_id, retries=2)
                 except (CommandDenied, LinkTimeout):
                     pass
-                self._wait(lambda _s, i=index: self._has_image(i),
+                self.session.wait(lambda _s, i=index: self._has_image(i),
                            self.vehicle.capture_timeout_s)
                 with self._lock:
                     images, self._images = self._images, []
@@ -315,8 +307,8 @@ class MissionModeFlight(Flight):
     # ------------------------------------------------------------------ ending
 
     def _finish(self) -> None:
-        self._airborne = self.telemetry.state().armed
-        self._vehicle_left = "landed" if not self._airborne else "hovering"
+        self.session.airborne = self.telemetry.state().armed
+        self.session.vehicle_left = "landed" if not self.session.airborne else "hovering"
         self.log.event("mission_over", time_s=self.clock.now_s(), reached=len(self._reached))
 
     def _final_outcome(self) -> tuple[Outcome, str]:

@@ -1,0 +1,204 @@
+"""One capture of the offboard sequencer: hover, pick the moment, trigger, confirm, log.
+
+At a capture row the setpoint holds the planned pose for ``hold_s``, then the capture
+window (``link.capture_policy``) picks the best moment: the smallest measured error and
+speed within the row's tolerance. The camera is triggered there and its confirmation
+awaited (``link.camera``). The capture is logged with the pose the vehicle reported at
+the trigger, or recorded missing with a ``Miss``: a ``MissReason`` and the numbers its
+one line for people is made from (no failure reason is a free string here).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from link.camera import Confirmation
+from link.capture_policy import CapturePolicy, Chooser, Sample, Verdict, capture_tolerance_m
+from link.results import CaptureRecord, MissingCapture, MissReason, Outcome
+from link.session import Abort, Session, ned_distance_m
+from link.telemetry import VehicleState
+from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
+from mission.path import MissionPath, PathRow
+
+CAPTURE_WAIT_MARGIN_S = 2.0
+"""The capture window's wait ends this long after the window (no position at all)."""
+
+
+def pose_dict(pose: CloudPose | None) -> dict | None:
+    """A pose for the flight log, rounded (0.1 mm, 10 microradians)."""
+    if pose is None:
+        return None
+    return {"x_m": round(pose.x_m, 4), "y_m": round(pose.y_m, 4), "z_m": round(pose.z_m, 4),
+            "yaw_rad": round(pose.yaw_rad, 5)}
+
+
+def row_pose(row: PathRow) -> CloudPose:
+    """The planned pose of a path row, in the cloud frame."""
+    return CloudPose(row.x_m, row.y_m, row.z_m, row.yaw_rad)
+
+
+@dataclass(frozen=True, slots=True)
+class Miss:
+    """Why one capture is missing: the reason and the numbers its text is made from."""
+
+    kind: MissReason
+    window_s: float = 0.0  # the capture window, s
+    tolerance_m: float = 0.0  # the position error it allowed
+    max_yaw_rad: float = 0.0  # the yaw error it allowed
+    best_m: float = math.inf  # the best score seen in the window
+    camera: str = ""  # NOT_CONFIRMED: what the camera's attempts ended with
+    unconfirmed: bool = False  # NOT_CONFIRMED: triggered and acked, the image may exist
+
+    def text(self) -> str:
+        """One line for people, derived from ``kind`` and the numbers."""
+        if self.kind is MissReason.NO_POSITION:
+            return f"no position from the vehicle during the {self.window_s:g} s window"
+        if self.kind is MissReason.OUT_OF_TOLERANCE:
+            return (f"never within the tolerance of {self.tolerance_m:.2f} m (yaw within "
+                    f"{math.degrees(self.max_yaw_rad):.1f} deg) during the "
+                    f"{self.window_s:g} s window; best {self.best_m:.2f} m")
+        return self.camera
+
+
+def window_miss(chooser: Chooser) -> Miss:
+    """The miss of a window that offered no moment to take: no position, or none in
+    tolerance (with the best score seen)."""
+    policy = chooser.policy
+    if chooser.samples == 0:
+        return Miss(MissReason.NO_POSITION, window_s=policy.window_s)
+    return Miss(MissReason.OUT_OF_TOLERANCE, window_s=policy.window_s,
+                tolerance_m=policy.tolerance_m, max_yaw_rad=policy.max_yaw_rad,
+                best_m=chooser.lowest_m)
+
+
+def sample_of(target: NedSetpoint, s: VehicleState) -> Sample | None:
+    """What the capture policy judges from one state (None: no position or speed yet)."""
+    if s.pose is None or s.position_time_s is None or s.speed_m_s is None:
+        return None
+    return Sample(time_s=s.position_time_s, error_m=ned_distance_m(s.pose, target),
+                  speed_m_s=s.speed_m_s,
+                  yaw_error_rad=abs(wrap_pi(s.pose.yaw_rad - target.yaw_rad)),
+                  accuracy_m=s.estimate_accuracy_m)
+
+
+def pose_errors(planned: CloudPose, actual: CloudPose) -> tuple[float, float]:
+    """Position (m) and absolute yaw (rad, wrapped) error of a capture."""
+    pos_err = math.dist((planned.x_m, planned.y_m, planned.z_m),
+                        (actual.x_m, actual.y_m, actual.z_m))
+    return pos_err, abs(wrap_pi(actual.yaw_rad - planned.yaw_rad))
+
+
+class CaptureStep:
+    """Takes the captures of one path; its ``captures`` and ``missing`` are the tally."""
+
+    def __init__(self, session: Session, path: MissionPath, alignment: Alignment,
+                 captures: list[CaptureRecord], missing: list[MissingCapture]) -> None:
+        self.session = session
+        self.path = path
+        self.alignment = alignment
+        self.capture_rows = path.captures
+        self.captures = captures
+        self.missing = missing
+
+    def policy(self, row: PathRow) -> CapturePolicy:
+        """The capture policy of a row: its own tolerance, else the vehicle's."""
+        v = self.session.vehicle
+        return CapturePolicy(ideal_error_m=v.settle_position_m,
+                             tolerance_m=capture_tolerance_m(row.tolerance_m,
+                                                             v.capture_tolerance_m),
+                             latency_s=v.capture_latency_s, max_yaw_rad=v.settle_yaw_rad,
+                             window_s=v.capture_window_s)
+
+    def _choose_moment(self, target: NedSetpoint, policy: CapturePolicy
+                       ) -> tuple[VehicleState | None, Chooser]:
+        """Wait for the best moment of the window (link/capture_policy.py); returns the
+        state to trigger at (None: none came within the tolerance)."""
+        chooser = Chooser(policy, self.session.clock.now_s())
+        seen: list[float | None] = [None]
+        chosen: list[VehicleState | None] = [None]
+
+        def decide(s: VehicleState) -> bool:
+            sample = sample_of(target, s)
+            if sample is None or sample.time_s == seen[0]:
+                return False
+            seen[0] = sample.time_s
+            verdict = chooser.offer(sample)
+            if verdict is Verdict.TAKE:
+                chosen[0] = s
+            return verdict is not Verdict.WAIT
+
+        self.session.wait(decide, policy.window_s + CAPTURE_WAIT_MARGIN_S)
+        return chosen[0], chooser
+
+    def capture_at(self, row_index: int) -> None:
+        """Hover at the row, photograph it at the best moment, log it (or its miss)."""
+        s = self.session
+        row = self.path.rows[row_index]
+        self.missing[:] = [m for m in self.missing if m.row != row_index]  # a second chance
+        k = self.capture_rows.index(row_index)
+        target = self.alignment.to_ned(row_pose(row))
+        s.stream.hold(target)
+        s.pause(row.hold_s if row.hold_s > 0 else s.vehicle.hold_s)
+        policy = self.policy(row)
+        state, chooser = self._choose_moment(target, policy)
+        if state is None:
+            self.record_missing(k, row_index, window_miss(chooser))
+            return
+        sample = sample_of(target, state)
+        # a link loss inside raises LinkLost; the retry at this row continues the same
+        # capture (same sequence number, the image asked for by index first)
+        result = s.camera.capture(k, poll=s.poll)
+        if not isinstance(result, Confirmation):
+            s.poll()  # a link lost meanwhile: retried at this row once it is back
+            s.camera.abandon()
+            self.record_missing(k, row_index, Miss(MissReason.NOT_CONFIRMED,
+                                                   camera=result.reason,
+                                                   unconfirmed=result.unconfirmed))
+            return
+        planned = row_pose(row)
+        actual = self.alignment.to_cloud(state.pose)
+        pos_err, yaw_err = pose_errors(planned, actual)
+        record = CaptureRecord(index=k, row=row_index, planned=planned, actual=actual,
+                               position_error_m=pos_err, yaw_error_rad=yaw_err,
+                               time_s=state.position_time_s or s.clock.now_s(),
+                               image_index=result.image_index, attempts=result.attempts,
+                               speed_m_s=sample.speed_m_s, accuracy_m=sample.accuracy_m,
+                               tolerance_m=policy.tolerance_m)
+        self.captures.append(record)
+        s.log.event("capture", index=k, row=row_index, image_index=result.image_index,
+                    planned=pose_dict(planned), actual=pose_dict(actual),
+                    position_error_m=round(pos_err, 4), yaw_error_rad=round(yaw_err, 5),
+                    speed_m_s=round(sample.speed_m_s, 4),
+                    score_m=round(policy.score_m(sample), 4),
+                    accuracy_m=None if sample.accuracy_m is None else round(
+                        sample.accuracy_m, 4),
+                    tolerance_m=round(policy.tolerance_m, 4),
+                    waited_s=round(sample.time_s - chooser.start_s, 3),
+                    time_s=round(record.time_s, 3), confirmed_s=round(result.time_s, 3),
+                    attempts=result.attempts, confirmation=result.source,
+                    sequence=result.sequence)
+
+    def record_missing(self, k: int, row_index: int, miss: Miss) -> None:
+        """Log a missing capture; on_missing_capture abort ends the mission here."""
+        s = self.session
+        reason = miss.text()
+        self.missing.append(MissingCapture(k, row_index, reason, miss.unconfirmed, miss.kind))
+        s.log.event("capture_missing", index=k, row=row_index, kind=miss.kind.value,
+                    reason=reason, unconfirmed=miss.unconfirmed, time_s=s.clock.now_s())
+        s.note(f"capture {k + 1} (row {row_index}) missing: {reason}", 4)
+        if s.vehicle.on_missing_capture == "abort":
+            raise Abort(Outcome.INCOMPLETE, f"capture {k + 1} (row {row_index}) missing "
+                                            f"({reason}); on_missing_capture is abort")
+
+    def log_unsettled(self) -> None:
+        """A capture cut short (abort, Ctrl-C, low battery) after its trigger went out."""
+        camera = self.session.camera
+        unsettled = camera.unsettled() if camera is not None else None
+        if unsettled is None:
+            return
+        k, sequence = unsettled
+        row = self.capture_rows[k]
+        self.session.log.event("capture_unconfirmed", index=k, row=row, sequence=sequence,
+                               reason="triggered, but the flight ended before a "
+                                      "confirmation; the camera may hold this image")

@@ -1,0 +1,62 @@
+"""Pre-flight checks, before anything moves: can this vehicle fly this mission now?
+
+The mission's duration (climb and descent included) against ``battery_budget_s``, the
+battery above ``battery_min_percent``, the vehicle not already armed, a camera that can
+take and confirm a photograph (``link.camera_check``; before the estimate's wait, which
+can take a minute), and a valid position estimate within ``arm_timeout_s`` (else the
+vehicle is asked to arm once, so that its own reasons are reported).
+"""
+
+from __future__ import annotations
+
+from link import camera_check
+from link.actions import Actions
+from link.results import Outcome
+from link.session import Abort, Session
+from mission.path import MissionPath
+from mission.trajectory import plan_timing
+
+
+def preflight(session: Session, actions: Actions, path: MissionPath) -> None:
+    """Run the checks above; raise ``Abort`` (or ``CommandDenied``) naming what failed."""
+    s = session
+    v = s.vehicle
+    s.reporter.update(phase="pre-flight")
+    timing = plan_timing(path, v)
+    climb_s = v.takeoff_height_m / v.max_speed_v_m_s
+    needed_s = timing.duration_s + 2 * climb_s
+    s.log.event("preflight", mission_s=round(timing.duration_s, 2),
+                budget_s=v.battery_budget_s)
+    if needed_s > v.battery_budget_s:
+        raise Abort(Outcome.REFUSED, f"the mission needs about {needed_s:.0f} s of flight, "
+                                     f"more than battery_budget_s = "
+                                     f"{v.battery_budget_s:g} s")
+    state = s.telemetry.state()
+    if state.battery_percent is not None and state.battery_percent < v.battery_min_percent:
+        raise Abort(Outcome.REFUSED, f"battery at {state.battery_percent:.0f} %, below "
+                                     f"battery_min_percent = {v.battery_min_percent:g} %")
+    if state.armed:
+        raise Abort(Outcome.REFUSED, "the vehicle is already armed; land and disarm it "
+                                     "before starting a mission")
+    if s.options.camera_check:
+        check_camera(s)  # before the estimate's wait: it can take a minute
+    if not s.telemetry.position_valid():
+        s.note("waiting for the vehicle's position estimate")
+        got = s.wait(lambda st: s.telemetry.position_valid(st), v.arm_timeout_s)
+        if got is None:
+            actions.probe_arming()
+    s.log.event("preflight_ok", battery_percent=state.battery_percent)
+
+
+def check_camera(session: Session) -> None:
+    """Refuse before arming when the vehicle cannot take and confirm a photograph."""
+    s = session
+    # ArduPilot triggers through its own camera library even with a camera component
+    components = () if s.flavour.camera_on_autopilot else s.camera_components
+    names = () if components else camera_check.PARAMS[s.flavour.name]
+    values = s.read_params(names)
+    verdict = camera_check.judge(s.flavour.name, components, values)
+    s.log.event("camera_check", ok=verdict.ok, how=verdict.how, params=values)
+    if not verdict.ok:
+        raise Abort(Outcome.REFUSED, verdict.fix)
+    s.note(f"camera: {verdict.how}")
