@@ -109,7 +109,7 @@ class MissionModeFlight(Flight):
             transfer.upload_and_verify(items)
         except MissionRejected as error:
             raise Abort(Outcome.REFUSED, f"{error}; the vehicle's mission was cleared"
-                         ) from None
+                        ) from None
         self.log.event("mission_uploaded", items=len(items), resends=transfer.resends,
                        camera_items=self._camera_seqs, time_s=self.clock.now_s())
         self._first_image = self.camera.discover()
@@ -119,7 +119,7 @@ class MissionModeFlight(Flight):
         except (CommandDenied, LinkTimeout) as error:
             self.log.event("stream_refused", stream="MISSION_CURRENT", reason=str(error))
         self.actions.set_mode(flavour.control_mode if flavour.name == "ardupilot"
-                       else flavour.hold_mode)
+                                else flavour.hold_mode)
         self.actions.arm()
         self.session.airborne = True
         self.session.flight_start_s = self.clock.now_s()
@@ -190,7 +190,7 @@ class MissionModeFlight(Flight):
             if started:
                 name = self.session.flavour.mode_name(state.custom_mode)
                 raise Abort(Outcome.REFUSED, f"the vehicle left {mission_mode} for {name} "
-                                              "(its failsafe or a pilot took over)")
+                                             "(its failsafe or a pilot took over)")
 
     def _log_images(self) -> None:
         with self._lock:
@@ -263,7 +263,7 @@ class MissionModeFlight(Flight):
             v.link_loss_abort_s, poll=self.session.drain_changes)
         if back is None:
             raise Abort(Outcome.LINK_LOST, f"link lost for {v.link_loss_abort_s:g} s; the "
-                                            "vehicle flies its mission alone")
+                                           "vehicle flies its mission alone")
         self.session.pause(min(2.0, v.heartbeat_timeout_s))  # MISSION_CURRENT and images arrive
         self.log.event("link_recovered", time_s=self.clock.now_s(), current=self._current,
                        lost_s=round(self.clock.now_s() - lost_at, 2))
@@ -288,7 +288,7 @@ class MissionModeFlight(Flight):
                 except (CommandDenied, LinkTimeout):
                     pass
                 self.session.wait(lambda _s, i=index: self._has_image(i),
-                           self.vehicle.capture_timeout_s)
+                                      self.vehicle.capture_timeout_s)
                 with self._lock:
                     images, self._images = self._images, []
                 match = [i for i in images if i.index == index]

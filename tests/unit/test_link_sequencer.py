@@ -1,0 +1,99 @@
+"""The sequencer's decisions (link/sequencer.py, link/capture_step.py), worked numbers."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from link import wire
+from link.capture_policy import CapturePolicy, Chooser, Sample
+from link.capture_step import Miss, pose_errors, sample_of, window_miss
+from link.results import MissingCapture, MissReason
+from link.sequencer import AfterOutage, after_outage, first_pass, revisit, via
+from link.telemetry import VehicleState
+from mission.frames import CloudPose, NedSetpoint
+
+POLICY = CapturePolicy(ideal_error_m=0.10, tolerance_m=0.30, latency_s=0.5,
+                       max_yaw_rad=math.radians(5.0), window_s=4.0)
+
+
+def _miss(row: int, unconfirmed: bool = False) -> MissingCapture:
+    return MissingCapture(0, row, "x", unconfirmed)
+
+
+def test_first_pass_flies_to_the_last_capture_still_to_take() -> None:
+    assert first_pass((2, 5, 9), frozenset()) == (list(range(10)), [2, 5, 9])
+    assert first_pass((2, 5, 9), frozenset({9})) == (list(range(6)), [2, 5])  # --resume
+    assert first_pass((2, 5, 9), frozenset({2, 5, 9})) == ([0], [])
+
+
+def test_second_chance_goes_back_along_the_rows_to_the_farthest_miss() -> None:
+    # at row 9, rows 2 and 5 missing: back to 2, photographing 5 on the way
+    assert revisit([_miss(5), _miss(2)], 9) == [9, 8, 7, 6, 5, 4, 3, 2]
+    # a miss ahead (the first pass was cut short there): forward to it
+    assert revisit([_miss(11)], 9) == [9, 10, 11]
+    # behind and ahead: the one behind first
+    assert revisit([_miss(11), _miss(2)], 9)[-1] == 2
+    # triggered and acked but unconfirmed: the camera may hold it, never retaken
+    assert revisit([_miss(5, unconfirmed=True)], 9) == []
+    assert revisit([], 9) == []
+
+
+def test_after_an_outage_judge_the_fresh_state() -> None:
+    pose = NedSetpoint(0.0, 0.0, -3.0, 0.0)
+    assert after_outage(VehicleState(armed=False, pose=pose)) is AfterOutage.LANDED
+    assert after_outage(VehicleState(armed=True, landed=wire.Landed.ON_GROUND,
+                                     pose=pose)) is AfterOutage.LANDED
+    assert after_outage(VehicleState(armed=True, landed=wire.Landed.IN_AIR)) \
+        is AfterOutage.LANDED  # no position: nothing to take control at
+    assert after_outage(VehicleState(armed=True, landed=wire.Landed.LANDING,
+                                     pose=pose)) is AfterOutage.LANDING
+    assert after_outage(VehicleState(armed=True, landed=wire.Landed.IN_AIR,
+                                     pose=pose)) is AfterOutage.FLYING
+
+
+def test_via_is_a_plain_row_through_the_pose() -> None:
+    row = via(CloudPose(1.0, 2.0, 3.0, 0.5))
+    assert (row.x_m, row.y_m, row.z_m, row.yaw_rad, row.hold_s, row.capture) == \
+        (1.0, 2.0, 3.0, 0.5, 0.0, False)
+
+
+def test_sample_error_speed_and_wrapped_yaw() -> None:
+    target = NedSetpoint(0.0, 0.0, -5.0, 3.1)
+    state = VehicleState(pose=NedSetpoint(0.3, 0.4, -5.0, -3.1), position_time_s=12.5,
+                         velocity_m_s=(0.0, 0.06, 0.08), estimate_accuracy_m=0.2)
+    sample = sample_of(target, state)
+    assert sample.time_s == 12.5 and sample.error_m == pytest.approx(0.5)
+    assert sample.speed_m_s == pytest.approx(0.1)
+    assert sample.yaw_error_rad == pytest.approx(2 * math.pi - 6.2)  # across +-pi: 0.083
+    assert sample.accuracy_m == 0.2
+    assert sample_of(target, VehicleState(pose=target, position_time_s=1.0)) is None
+
+
+def test_pose_errors_of_a_capture() -> None:
+    pos, yaw = pose_errors(CloudPose(1.0, 2.0, 3.0, 0.0), CloudPose(1.3, 2.4, 3.0, -0.05))
+    assert pos == pytest.approx(0.5) and yaw == pytest.approx(0.05)
+
+
+def test_a_window_without_positions_is_no_position() -> None:
+    miss = window_miss(Chooser(POLICY, 0.0))
+    assert miss.kind is MissReason.NO_POSITION
+    assert miss.text() == "no position from the vehicle during the 4 s window"
+
+
+def test_a_window_never_in_tolerance_says_the_best_it_saw() -> None:
+    chooser = Chooser(POLICY, 0.0)
+    for t, error in ((1.0, 0.50), (2.0, 0.4567), (4.0, 0.60)):
+        chooser.offer(Sample(time_s=t, error_m=error, speed_m_s=0.0, yaw_error_rad=0.0))
+    miss = window_miss(chooser)
+    assert miss.kind is MissReason.OUT_OF_TOLERANCE and miss.best_m == pytest.approx(0.4567)
+    assert miss.text() == ("never within the tolerance of 0.30 m (yaw within 5.0 deg) during "
+                           "the 4 s window; best 0.46 m")
+    assert not miss.unconfirmed
+
+
+def test_a_camera_miss_keeps_the_camera_s_words() -> None:
+    miss = Miss(MissReason.NOT_CONFIRMED, camera="acknowledged, but no confirmation within "
+                                                 "2 s", unconfirmed=True)
+    assert miss.text() == "acknowledged, but no confirmation within 2 s" and miss.unconfirmed
