@@ -9,7 +9,9 @@ base .. base+7), so parallel runs on one machine never share a port:
 
 - ArduPilot instance N sends to the client on 127.0.0.1:14600+N (and binds its RC port
   5501+10N, which is why instances must differ);
-- PX4 instance N sends to 127.0.0.1:14540+N (and to 14550, where nobody listens).
+- PX4 instance N sends to 127.0.0.1:14540+N (and to 14550, where nobody listens), for
+  N <= 9 only: PX4's px4-rc.mavlink sends every instance above 9 to 14549, so a PX4
+  run refuses such an instance rather than wait for a vehicle it can never hear.
 
 Readiness is judged from the vehicle's own messages over a plain pymavlink socket that is
 closed again before the test's client binds the same port. Times here are wall seconds
@@ -47,6 +49,8 @@ INSTANCES_PER_RUN = 8
 AUTOPILOTS = ("ardupilot", "px4")
 SCRIPTS = {"ardupilot": "arducopter-sitl", "px4": "px4-sitl"}
 CLIENT_PORT_BASE = {"ardupilot": 14600, "px4": 14540}
+PX4_MAX_INSTANCE = 9
+"""Above it PX4 sends its offboard link to 14549 whatever the instance (px4-rc.mavlink)."""
 SPEEDUP = {"ardupilot": 10.0, "px4": 8.0}
 """Default speed-ups: ArduPilot is reliable up to about 10 on 2 cores; PX4's lockstep SIH
 keeps up with 8 (measured 8.6x real time at a requested 10, docs/simulator.md)."""
@@ -273,6 +277,10 @@ def running_sitl(autopilot: str, slot: int, *, camera: bool = True,
     if reason is not None:
         pytest.skip(reason)
     inst = instance(slot)
+    if autopilot == "px4" and inst > PX4_MAX_INSTANCE:
+        raise ValueError(f"PX4 SITL instance {inst} would send to 14549, not {14540 + inst} "
+                         f"(px4-rc.mavlink caps the port above instance {PX4_MAX_INSTANCE}): "
+                         f"set {INSTANCE_BASE_ENV} so that PX4's slots stay within 0..9")
     speed = SPEEDUP[autopilot] if speedup is None else speedup
     workdir = Path(tempfile.mkdtemp(prefix=f"uav-sitl-{autopilot}-{inst}-"))
     log = (workdir / "console.log").open("wb")
