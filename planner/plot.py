@@ -84,5 +84,8 @@ def plot_plan(plan: Plan, points_m: np.ndarray, out_png: Path,
     top.set_aspect("equal")
     top.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
+    # tight_layout leaves a placeholder layout engine, for which savefig lays the whole
+    # figure out once more before drawing it (a third of the plot's time): drop it
+    fig.set_layout_engine(None)
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
