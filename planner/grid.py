@@ -221,6 +221,18 @@ def _chunk_voxels(points: np.ndarray, lo: np.ndarray, voxel_m: float, shape: tup
     return inside, in_view, keys
 
 
+def grid_reach_m(voxel_m: float, clearance_m: float) -> float:
+    """How far beyond the flight volume and the plane the grid reaches, and the exact
+    index beyond the candidate region: every point that can matter for a clearance
+    test at ``clearance_m`` (epsilon, a voxel's diagonal, a sampling step and a voxel).
+
+    >>> round(grid_reach_m(0.2, 1.0), 4)
+    1.6464
+    """
+    half_diag = voxel_m * math.sqrt(3) / 2
+    return clearance_m + 2 * half_diag + voxel_m / 2 + voxel_m
+
+
 def default_flight_volume(points_m: np.ndarray, clearance_m: float) -> tuple[np.ndarray,
                                                                              np.ndarray]:
     """The cloud's bounding box less the clearance on every side."""
@@ -253,7 +265,7 @@ def build_grid(points_m: np.ndarray, plane_index: np.ndarray, voxel_m: float,
     """
     step = voxel_m / 2
     half_diag = voxel_m * math.sqrt(3) / 2
-    reach = clearance_m + 2 * half_diag + step + voxel_m
+    reach = grid_reach_m(voxel_m, clearance_m)
     lo = np.minimum(flight_min_m, also_cover_min_m) - reach
     hi = np.maximum(flight_max_m, also_cover_max_m) + reach
     shape = tuple(int(s) for s in np.ceil((hi - lo) / voxel_m).astype(int))

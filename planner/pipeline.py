@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,7 @@ from mission.config import MissionConfig
 from mission.errors import ConfigError, InputError
 from planner.cells import Cells, PlaneSamples, decompose, sample_plane
 from planner.constraints import occlusion_surround
-from planner.grid import Grid, build_grid, default_flight_volume
+from planner.grid import Grid, build_grid, default_flight_volume, grid_reach_m
 from planner.paths import FlightPath, build_flight_path
 from planner.plane import Plane, fit_plane
 from planner.poses import CandidateLattice, PoseResult, choose_poses
@@ -139,11 +140,15 @@ def plan_mission(points_m: np.ndarray, config: MissionConfig,
     inlier_lo, inlier_hi = bounds_m(points_m[plane.inlier_index])
     region_lo, region_hi = candidate_region(plane, cells, config)
     surround = occlusion_surround(plane, samples, p.voxel_size_m, p.ransac_distance_m)
-    grid = build_grid(points_m, plane.inlier_index, p.voxel_size_m, p.clearance_m, fmin, fmax,
-                      inlier_lo, inlier_hi, np.minimum(region_lo, inlier_lo),
-                      np.maximum(region_hi, inlier_hi), surround)
-    reach = p.clearance_m + 2 * grid.half_diagonal_m + grid.step_m + grid.voxel_m
-    exact = clearance_index(points_m, region_lo, region_hi, reach)
+    # the exact index's KD-tree is built without the GIL: on a second core, beside the
+    # grid (the two read the cloud only; same inputs, same results as one after the other)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        future = pool.submit(clearance_index, points_m, region_lo, region_hi,
+                             grid_reach_m(p.voxel_size_m, p.clearance_m))
+        grid = build_grid(points_m, plane.inlier_index, p.voxel_size_m, p.clearance_m, fmin,
+                          fmax, inlier_lo, inlier_hi, np.minimum(region_lo, inlier_lo),
+                          np.maximum(region_hi, inlier_hi), surround)
+        exact = future.result()
     start_clear = float(clearance_m(exact, start[None])[0])
     if start_clear < p.clearance_m:
         raise InputError(f"start_m {list(p.start_m)} is inside an obstacle: the nearest "
