@@ -87,5 +87,6 @@ def plot_plan(plan: Plan, points_m: np.ndarray, out_png: Path,
     # tight_layout leaves a placeholder layout engine, for which savefig lays the whole
     # figure out once more before drawing it (a third of the plot's time): drop it
     fig.set_layout_engine(None)
-    fig.savefig(out_png, dpi=110)
+    # zlib level 3 instead of PIL's 6: the same pixels, 7 % larger, half the encoding time
+    fig.savefig(out_png, dpi=110, pil_kwargs={"compress_level": 3})
     plt.close(fig)
