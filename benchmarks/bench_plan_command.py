@@ -21,6 +21,7 @@ import json
 import os
 import platform
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -106,14 +107,23 @@ def _env(tree: Path = REPO) -> dict[str, str]:
 def whole_command(config: Path, plot: bool, out: Path, tree: Path = REPO) -> float:
     """Wall seconds of one ``plan-mission`` process (of the code in ``tree``), start to
     exit."""
+    return whole_command_cpu(config, plot, out, tree)[0]
+
+
+def whole_command_cpu(config: Path, plot: bool, out: Path,
+                      tree: Path = REPO) -> tuple[float, float]:
+    """(wall s, CPU s) of one ``plan-mission`` process: CPU = its user + system time, all
+    threads (steadier than wall on a shared machine: the work, not the wait)."""
     argv = [sys.executable, "-m", "planner.cli", "--config", str(config), "--out", str(out)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     done = subprocess.run(argv + (["--plot"] if plot else []), env=_env(tree), cwd=tree,
                           capture_output=True, text=True)
     wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
         raise RuntimeError(f"plan-mission exited {done.returncode}: {done.stderr.strip()}")
-    return wall
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def startup_and_imports(config: Path, plot: bool, out: Path) -> tuple[float, float, int]:
@@ -212,19 +222,23 @@ def compare(tree: Path, repeats: int, case: str) -> int:
     names = ("big", "demo") if case == "both" else (case,)
     tmp = Path(tempfile.mkdtemp(prefix="bench_plan_"))
     print(f"load average {os.getloadavg()[0]:.1f}; medians of {repeats}, runs alternating")
-    print(f"| case | --plot | this tree s | {tree} s | ratio |")
-    print("|---|:-:|---:|---:|---:|")
+    print(f"| case | --plot | this tree s | {tree} s | ratio | this tree CPU s | {tree} CPU s "
+          "| CPU ratio |")
+    print("|---|:-:|---:|---:|---:|---:|---:|---:|")
     try:
         for name in names:
             config = cases[name]()
             for plot in (False, True):
                 ours, theirs = [], []
                 for _ in range(repeats):
-                    ours.append(whole_command(config, plot, tmp / "ours"))
-                    theirs.append(whole_command(config, plot, tmp / "theirs", tree))
-                a, b = statistics.median(ours), statistics.median(theirs)
+                    ours.append(whole_command_cpu(config, plot, tmp / "ours"))
+                    theirs.append(whole_command_cpu(config, plot, tmp / "theirs", tree))
+                a, b = (statistics.median(w for w, _ in ours),
+                        statistics.median(w for w, _ in theirs))
+                ca, cb = (statistics.median(c for _, c in ours),
+                          statistics.median(c for _, c in theirs))
                 print(f"| {name} | {'yes' if plot else 'no'} | {a:.2f} | {b:.2f} | "
-                      f"{a / b:.2f} |", flush=True)
+                      f"{a / b:.2f} | {ca:.2f} | {cb:.2f} | {ca / cb:.2f} |", flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
