@@ -35,10 +35,12 @@ WORKERS = 2
 
 @dataclass(frozen=True, slots=True)
 class Features:
-    """Keypoints (n, 2) full-resolution px and SIFT descriptors (n, 128) float32."""
+    """Keypoints (n, 2) full-resolution px and SIFT descriptors (n, 128) float32, and the
+    image's size (width, height) px."""
 
     points: np.ndarray
     descriptors: np.ndarray
+    size: tuple[int, int] = (0, 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,10 +64,11 @@ def detect(path: Path) -> Features:
         raise InputError(f"{path}: corrupt or not an image (cannot be decoded)")
     sift = cv2.SIFT_create(nfeatures=MAX_FEATURES)
     keypoints, desc = sift.detectAndCompute(gray, None)
+    size = (gray.shape[1] * REDUCTION, gray.shape[0] * REDUCTION)
     if desc is None:
-        return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32))
+        return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32), size)
     pts = np.array([k.pt for k in keypoints], float) * REDUCTION + (REDUCTION - 1) / 2
-    return Features(pts, desc)
+    return Features(pts, desc, size)
 
 
 def detect_all(paths: list[Path]) -> list[Features]:
@@ -79,6 +82,24 @@ def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return q[:, :2] / q[:, 2:]
 
 
+def _inside(pts: np.ndarray, size: tuple[int, int], margin: float) -> np.ndarray:
+    """(n,) bool: points within the image of ``size`` (w, h) widened by ``margin`` px."""
+    return ((pts[:, 0] > -margin) & (pts[:, 0] < size[0] + margin)
+            & (pts[:, 1] > -margin) & (pts[:, 1] < size[1] + margin))
+
+
+def _in_overlap(fi: Features, fj: Features, predicted_ji: np.ndarray,
+                gate_px: float) -> tuple[Features, Features]:
+    """Only the features that can pass the gate: those the poses put inside the other image
+    (widened by the gate). Matching then costs the overlap's share, not the whole images'."""
+    keep_j = _inside(_apply(predicted_ji, fj.points), fi.size, gate_px) if len(fj.points) \
+        else np.zeros(0, bool)
+    keep_i = _inside(_apply(np.linalg.inv(predicted_ji), fi.points), fj.size, gate_px) \
+        if len(fi.points) else np.zeros(0, bool)
+    return (Features(fi.points[keep_i], fi.descriptors[keep_i], fi.size),
+            Features(fj.points[keep_j], fj.descriptors[keep_j], fj.size))
+
+
 def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndarray | None,
                gate_px: float, rng: np.random.Generator,
                on_plane: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
@@ -86,6 +107,8 @@ def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndar
     """Match two photographs; None below MIN_INLIERS. ``predicted_ji`` (3, 3), when the
     poses give one, maps j px to i px and gates the candidates to ``gate_px``;
     ``on_plane(points_i, points_j) -> (n,) bool`` keeps only matches on the plane."""
+    if predicted_ji is not None and fi.size[0] > 0 and fj.size[0] > 0:
+        fi, fj = _in_overlap(fi, fj, predicted_ji, gate_px)
     if len(fi.points) < MIN_INLIERS or len(fj.points) < MIN_INLIERS:
         return None
     matcher = cv2.BFMatcher(cv2.NORM_L2)
