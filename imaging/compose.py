@@ -22,6 +22,10 @@ from imaging.register import Registration, footprint
 SEAM_REDUCTION = 4
 BANDS = 4
 EDGE_PX = 3
+BLEND_MARGIN_PX = 3 * (1 << BANDS)
+"""Real pixels warped beyond a photo's seam cell: the reach of the blender's coarsest band
+(OpenCV pads each fed image by this much). Warping and feeding only the seam cell and this
+margin, not the photo's whole footprint, halves compositing at the same result."""
 """Pixels dropped at each photo's border (resampling and blur at the edge)."""
 
 
@@ -109,10 +113,15 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
             return None
         ly0, lx0 = y0 // r, x0 // r
         cell = (label[ly0:-(-y1 // r), lx0:-(-x1 // r)] == k).astype(np.uint8)
+        c, rr, cw, ch = cv2.boundingRect(cell)
+        if cw == 0 or ch == 0:
+            return None
+        # only the photo's own seam cell and the blender's reach around it are warped
+        m = BLEND_MARGIN_PX
+        x0, x1 = max(x0, (lx0 + c) * r - m), min(x1, (lx0 + c + cw) * r + m)
+        y0, y1 = max(y0, (ly0 + rr) * r - m), min(y1, (ly0 + rr + ch) * r + m)
         seam = np.repeat(np.repeat(cell, r, axis=0), r, axis=1)
         seam = seam[y0 - ly0 * r:y1 - ly0 * r, x0 - lx0 * r:x1 - lx0 * r]
-        if not seam.any():
-            return None
         shift = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1.0]])
         poly = _shrink(corners, EDGE_PX) - (x0, y0)
         edge = np.zeros((y1 - y0, x1 - x0), np.uint8)
