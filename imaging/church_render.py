@@ -262,8 +262,9 @@ def _wall_depth(model: ChurchModel, pose: CameraPose, intr: Intrinsics) -> np.nd
     u = ((np.arange(intr.width_px) - cx) / k * n_cam[0]).astype(np.float32)
     v = ((np.arange(intr.height_px) - cy) / k * n_cam[1]).astype(np.float32)
     inv = (u[None, :] + v[:, None] + np.float32(n_cam[2])) / np.float32(dist)
-    with np.errstate(divide="ignore"):
-        return np.where(inv > 0, 1.0 / inv, np.inf).astype(np.float32)
+    depth = np.full(inv.shape, np.inf, np.float32)
+    np.divide(np.float32(1.0), inv, out=depth, where=inv > 0)
+    return depth
 
 
 def render_church(model: ChurchModel, atlas: WallAtlas, pose: CameraPose, intr: Intrinsics

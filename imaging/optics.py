@@ -32,11 +32,18 @@ def apply_lens_blur(image: np.ndarray, depth_m: np.ndarray, camera: Camera,
     level = np.round(sigma / SIGMA_STEP_PX).astype(np.int32)
     out = image.copy()
     top = int(level.max()) if level.size else 0
+    h, w = level.shape
     for k in range(1, top + 1):
-        mask = level == k
-        if not mask.any():
+        mask = (level == k).astype(np.uint8)
+        c, r, cw, ch = cv2.boundingRect(mask)
+        if cw == 0 or ch == 0:
             continue
         s = float(k * SIGMA_STEP_PX)
-        blurred = cv2.GaussianBlur(image, (0, 0), s)
-        out[mask] = blurred[mask]
+        # blur only the level's rectangle and the kernel's reach (OpenCV: radius 3 sigma),
+        # so the pixels of the level get exactly what a whole-image blur gives them
+        m = int(np.ceil(3 * s)) + 2
+        y0, y1, x0, x1 = max(r - m, 0), min(r + ch + m, h), max(c - m, 0), min(c + cw + m, w)
+        blurred = cv2.GaussianBlur(image[y0:y1, x0:x1], (0, 0), s)
+        sel = mask[y0:y1, x0:x1].astype(bool)
+        out[y0:y1, x0:x1][sel] = blurred[sel]
     return out, top * SIGMA_STEP_PX

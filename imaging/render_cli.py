@@ -12,6 +12,7 @@ import shutil
 import sys
 import tempfile
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
@@ -32,6 +33,8 @@ PROG = "render-images"
 IMAGES_DIR = "images"
 SENSOR_NOISE_DN = 1.0
 """Gaussian read noise added to every channel, digital numbers (seeded per image)."""
+WORKERS = 2
+"""Photographs rendered at once (the demo machine has 2 cores)."""
 FRAME_NOTE = "cloud frame: meters, z up; yaw CCW from +x (view direction); pitch up > 0"
 
 
@@ -145,7 +148,9 @@ def render_flight(flight_dir: Path, config_path: Path, path_csv: Path | None,
     out = Path(flight_dir) / IMAGES_DIR
     tmp = Path(tempfile.mkdtemp(prefix=".images.", dir=flight_dir))
     try:
-        for capture in captures:
+
+        def render_one(capture: Capture) -> None:
+            """Render, blur, add noise and write one photograph and its sidecar."""
             if church is not None:
                 rgb, depth = render_church(church, atlas, capture.true_pose, intr)
             else:
@@ -157,6 +162,10 @@ def render_flight(flight_dir: Path, config_path: Path, path_csv: Path | None,
                        config.camera.f_number, capture.wall_time)
             side = _sidecar(capture, intr, config.camera, renderer, blur)
             (tmp / name).with_suffix(".json").write_text(json.dumps(side, indent=1) + "\n")
+
+        # photographs are independent: two at a time (NumPy and OpenCV release the GIL)
+        with ThreadPoolExecutor(WORKERS) as pool:
+            list(pool.map(render_one, captures))
         if out.exists():
             shutil.rmtree(out)
         os.replace(tmp, out)
