@@ -25,25 +25,48 @@ def blur_diameter_px(depth_m: np.ndarray, camera: Camera, pixel_pitch_m: float) 
     return np.where(np.isfinite(c) & (depth_m > 0), c / pixel_pitch_m, 0.0)
 
 
+def _level_bands(depth_m: np.ndarray, camera: Camera, pixel_pitch_m: float
+                 ) -> list[tuple[int, np.ndarray]]:
+    """(level, uint8 mask) of every non-empty blur level k >= 1 (sigma rounded to k steps).
+
+    The blur grows monotonically with |D - s| / D on either side of the focus distance s,
+    so each level is a band of depths: two range tests per level instead of the blur
+    formula at every pixel (the same levels but on the rounding boundaries)."""
+    f, n, s = camera.focal_length_m, camera.f_number, camera.focus_distance_m
+    per_unit = f * f / (n * (s - f)) / pixel_pitch_m / 4.0 / SIGMA_STEP_PX
+    # level >= k  <=>  |D - s| / D >= t_k
+    d_min = float(depth_m.min()) if depth_m.size else s
+    near_top = (int(np.round(blur_diameter_px(np.array([d_min]), camera, pixel_pitch_m)[0]
+                             / 4.0 / SIGMA_STEP_PX)) if d_min > 0 else 0)
+    far_top = int(np.round(per_unit))  # the far side tends to |D - s| / D = 1
+    bands = []
+    big = float(np.finfo(np.float32).max)
+    for k in range(1, max(near_top, far_top) + 1):
+        t_lo, t_hi = (k - 0.5) / per_unit, (k + 0.5) / per_unit
+        near = cv2.inRange(depth_m, s / (1 + t_hi), s / (1 + t_lo))
+        far = (cv2.inRange(depth_m, s / (1 - t_lo), s / (1 - t_hi) if t_hi < 1 else big)
+               if t_lo < 1 else np.zeros_like(near))
+        mask = cv2.bitwise_or(near, far)
+        if cv2.countNonZero(mask):
+            bands.append((k, mask))
+    return bands
+
+
 def apply_lens_blur(image: np.ndarray, depth_m: np.ndarray, camera: Camera,
                     pixel_pitch_m: float) -> tuple[np.ndarray, float]:
     """The image with depth-dependent blur, and the largest blur sigma used (px)."""
-    sigma = blur_diameter_px(depth_m.astype(np.float32), camera, pixel_pitch_m) / 4.0
-    level = np.round(sigma / SIGMA_STEP_PX).astype(np.int32)
     out = image.copy()
-    top = int(level.max()) if level.size else 0
-    h, w = level.shape
-    for k in range(1, top + 1):
-        mask = (level == k).astype(np.uint8)
+    top = 0
+    h, w = depth_m.shape
+    for k, mask in _level_bands(depth_m.astype(np.float32, copy=False), camera,
+                                pixel_pitch_m):
         c, r, cw, ch = cv2.boundingRect(mask)
-        if cw == 0 or ch == 0:
-            continue
         s = float(k * SIGMA_STEP_PX)
         # blur only the level's rectangle and the kernel's reach (OpenCV: radius 3 sigma),
         # so the pixels of the level get exactly what a whole-image blur gives them
         m = int(np.ceil(3 * s)) + 2
         y0, y1, x0, x1 = max(r - m, 0), min(r + ch + m, h), max(c - m, 0), min(c + cw + m, w)
         blurred = cv2.GaussianBlur(image[y0:y1, x0:x1], (0, 0), s)
-        sel = mask[y0:y1, x0:x1].astype(bool)
-        out[y0:y1, x0:x1][sel] = blurred[sel]
+        cv2.copyTo(blurred, mask[y0:y1, x0:x1], out[y0:y1, x0:x1])
+        top = k
     return out, top * SIGMA_STEP_PX
