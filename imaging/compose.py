@@ -60,7 +60,7 @@ class Composite:
     """The blended mosaic and what covers it."""
 
     image: np.ndarray
-    """(H, W, 3) uint8 RGB; black where nothing was seen."""
+    """(H, W, 3) uint8 BGR (OpenCV's order, as written); black where nothing was seen."""
     valid: np.ndarray
     """(H, W) bool."""
     count: np.ndarray
@@ -142,8 +142,8 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
         empty = np.zeros((grid.height_px, grid.width_px, 3), np.uint8)
         return Composite(empty, np.zeros(empty.shape[:2], bool), count)
     result, result_mask = blender.blend(None, None)
-    np.clip(result, 0, 255, out=result)
-    image = cv2.cvtColor(result.astype(np.uint8), cv2.COLOR_BGR2RGB)
     valid = result_mask > 0
+    np.clip(result, 0, 255, out=result)
+    image = result.astype(np.uint8)
     image[~valid] = 0
     return Composite(image, valid, count)

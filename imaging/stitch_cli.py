@@ -196,7 +196,7 @@ def stitch(images: Path, plan: Path | None, flight: Path | None, camera: Path | 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        cv2.imwrite(str(tmp / "mosaic.png"), cv2.cvtColor(comp.image, cv2.COLOR_RGB2BGR),
+        cv2.imwrite(str(tmp / "mosaic.png"), comp.image,
                     [cv2.IMWRITE_PNG_COMPRESSION, 1,
                      cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
         _coverage_png(comp, tmp / "coverage.png",
