@@ -22,11 +22,15 @@ from imaging.register import Registration, footprint
 SEAM_REDUCTION = 4
 BANDS = 4
 EDGE_PX = 3
+"""Pixels dropped at each photo's border (resampling and blur at the edge)."""
 BLEND_MARGIN_PX = 3 * (1 << BANDS)
 """Real pixels warped beyond a photo's seam cell: the reach of the blender's coarsest band
 (OpenCV pads each fed image by this much). Warping and feeding only the seam cell and this
 margin, not the photo's whole footprint, halves compositing at the same result."""
-"""Pixels dropped at each photo's border (resampling and blur at the edge)."""
+STRIPS = WORKERS
+"""The mosaic is blended in this many strips of rows at once."""
+STRIP_MARGIN_PX = 2 * BLEND_MARGIN_PX
+"""Rows each strip's blender sees beyond its own, so the strips agree where they meet."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,11 +104,10 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
         best[roi][take] = dist[take]
         label[roi][take] = k
         count[roi] += mask[roi]
-    blender = cv2.detail_MultiBandBlender(0, BANDS)
-    blender.prepare((0, 0, grid.width_px, grid.height_px))
-
-    def prepared(k: int) -> tuple[np.ndarray, np.ndarray, tuple[int, int]] | None:
-        """Photo k decoded, warped into its rectangle of the mosaic, with its seam mask."""
+    def prepared(k: int, rows: tuple[int, int]
+                 ) -> tuple[np.ndarray, np.ndarray, tuple[int, int]] | None:
+        """Photo k decoded, warped into its rectangle of the mosaic's ``rows`` (start, end),
+        with its seam mask."""
         corners = apply_h(to_mosaic[k], footprint(np.eye(3), photos[k]))
         x0, y0 = np.maximum(np.floor(corners.min(axis=0)).astype(int), 0)
         x1 = min(int(np.ceil(corners[:, 0].max())) + 1, grid.width_px)
@@ -119,7 +122,9 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
         # only the photo's own seam cell and the blender's reach around it are warped
         m = BLEND_MARGIN_PX
         x0, x1 = max(x0, (lx0 + c) * r - m), min(x1, (lx0 + c + cw) * r + m)
-        y0, y1 = max(y0, (ly0 + rr) * r - m), min(y1, (ly0 + rr + ch) * r + m)
+        y0, y1 = max(y0, (ly0 + rr) * r - m, rows[0]), min(y1, (ly0 + rr + ch) * r + m, rows[1])
+        if y1 <= y0:
+            return None
         seam = np.repeat(np.repeat(cell, r, axis=0), r, axis=1)
         seam = seam[y0 - ly0 * r:y1 - ly0 * r, x0 - lx0 * r:x1 - lx0 * r]
         shift = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1.0]])
@@ -131,18 +136,35 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         return warped.astype(np.int16), (seam & edge) * 255, (int(x0), int(y0))
 
-    fed = 0
-    # decoding and warping (OpenCV, GIL released) overlap with feeding the blender
-    with ThreadPoolExecutor(WORKERS) as pool:
-        for item in pool.map(prepared, reg.used):
+    def strip(rows: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Blend the mosaic's rows (start, end) with their own blender: (BGR, mask)."""
+        lo = max(rows[0] - STRIP_MARGIN_PX, 0)
+        hi = min(rows[1] + STRIP_MARGIN_PX, grid.height_px)
+        blender = cv2.detail_MultiBandBlender(0, BANDS)
+        blender.prepare((0, lo, grid.width_px, hi - lo))
+        fed = 0
+        for k in reg.used:
+            item = prepared(k, (lo, hi))
             if item is not None:
                 blender.feed(*item)
                 fed += 1
-    if fed == 0:
-        empty = np.zeros((grid.height_px, grid.width_px, 3), np.uint8)
-        return Composite(empty, np.zeros(empty.shape[:2], bool), count)
-    result, result_mask = blender.blend(None, None)
-    valid = result_mask > 0
+        if fed == 0:
+            return (np.zeros((rows[1] - rows[0], grid.width_px, 3), np.int16),
+                    np.zeros((rows[1] - rows[0], grid.width_px), np.uint8))
+        result, mask = blender.blend(None, None)
+        return result[rows[0] - lo:rows[1] - lo], mask[rows[0] - lo:rows[1] - lo]
+
+    # one strip of rows per worker, each with its own blender (OpenCV releases the GIL);
+    # strips start on the coarsest band's grid and overlap by its reach, so they join
+    # without a seam of their own
+    step = 1 << BANDS
+    cuts = [min(-(-grid.height_px * n // STRIPS // step) * step, grid.height_px)
+            for n in range(STRIPS + 1)]
+    with ThreadPoolExecutor(STRIPS) as pool:
+        parts = list(pool.map(strip, [(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True)
+                                      if b > a]))
+    result = np.vstack([p[0] for p in parts])
+    valid = np.vstack([p[1] for p in parts]) > 0
     np.clip(result, 0, 255, out=result)
     image = result.astype(np.uint8)
     image[~valid] = 0
