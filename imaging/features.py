@@ -89,15 +89,13 @@ def _inside(pts: np.ndarray, size: tuple[int, int], margin: float) -> np.ndarray
 
 
 def _in_overlap(fi: Features, fj: Features, predicted_ji: np.ndarray,
-                gate_px: float) -> tuple[Features, Features]:
-    """Only the features that can pass the gate: those the poses put inside the other image
-    (widened by the gate). Matching then costs the overlap's share, not the whole images'."""
-    keep_j = _inside(_apply(predicted_ji, fj.points), fi.size, gate_px) if len(fj.points) \
+                gate_px: float) -> Features:
+    """Only j's features that can pass the gate: those the poses put inside image i
+    (widened by the gate). Each is still compared with all of i's features, so the ratio
+    test and the result are unchanged; matching costs the overlap's share of j."""
+    keep = _inside(_apply(predicted_ji, fj.points), fi.size, gate_px) if len(fj.points) \
         else np.zeros(0, bool)
-    keep_i = _inside(_apply(np.linalg.inv(predicted_ji), fi.points), fj.size, gate_px) \
-        if len(fi.points) else np.zeros(0, bool)
-    return (Features(fi.points[keep_i], fi.descriptors[keep_i], fi.size),
-            Features(fj.points[keep_j], fj.descriptors[keep_j], fj.size))
+    return Features(fj.points[keep], fj.descriptors[keep], fj.size)
 
 
 def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndarray | None,
@@ -108,7 +106,7 @@ def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndar
     poses give one, maps j px to i px and gates the candidates to ``gate_px``;
     ``on_plane(points_i, points_j) -> (n,) bool`` keeps only matches on the plane."""
     if predicted_ji is not None and fi.size[0] > 0 and fj.size[0] > 0:
-        fi, fj = _in_overlap(fi, fj, predicted_ji, gate_px)
+        fj = _in_overlap(fi, fj, predicted_ji, gate_px)
     if len(fi.points) < MIN_INLIERS or len(fj.points) < MIN_INLIERS:
         return None
     matcher = cv2.BFMatcher(cv2.NORM_L2)
