@@ -41,13 +41,14 @@ COARSE_M = 0.003
 def _ours(images: Path, plan: Path, flight: Path, scene: Path, refine: bool) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "mosaic"
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         report = stitch(images, plan, flight, None, None, 0.01, out, refine=refine)
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - cpu
         truth = evaluate_dir(out, scene)
     gsd = report["resolution_per_px"] * 1000
     return {"used": len(report["images_used"]), "of": len(report["images_used"])
-            + len(report["images_rejected"]), "time_s": wall, "times": report["times_s"],
+            + len(report["images_rejected"]), "time_s": wall, "cpu_s": cpu,
+            "times": report["times_s"],
             "median_mm": truth["error_px"]["median"] * gsd,
             "max_mm": truth["error_px"]["max"] * gsd, "ssim": truth["ssim"],
             "coverage": truth["glass_coverage"], "note": report["mode"]}
@@ -125,11 +126,12 @@ def main() -> int:
                                       args.scene, False)}
     if not args.skip_opencv:
         rows["cv2.Stitcher SCANS (1/4 size)"] = _opencv(images, args.scene, args.plan)
-    print("| stitcher | photos used | wall time (s) | error median (mm) | error max (mm) "
-          "| SSIM | glass covered | note |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| stitcher | photos used | wall time (s) | CPU time (s) | error median (mm) "
+          "| error max (mm) | SSIM | glass covered | note |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, r in rows.items():
         print(f"| {name} | {r['used']}/{r['of']} | {r['time_s']:.1f} | "
+              f"{_fmt(r.get('cpu_s'), '.1f')} | "
               f"{_fmt(r['median_mm'], '.2f')} | {_fmt(r['max_mm'], '.2f')} | "
               f"{_fmt(r['ssim'], '.3f')} | {_fmt(r['coverage'] and 100 * r['coverage'], '.2f')}"
               f" % | {r['note']} |")
