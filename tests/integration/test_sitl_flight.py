@@ -158,9 +158,17 @@ number between vehicles by nature."""
 
 
 def _shape(records: list[dict]) -> list[str]:
-    """The flight's milestones in order, each run of one kind (a row of captures) once."""
+    """The flight's milestones in order, each run of one kind (a row of captures) once.
+
+    "landed" and "disarmed" come from two messages (EXTENDED_SYS_STATE, HEARTBEAT) that
+    change within one update of each other at touch-down; which the client hears first
+    is timing (seen both ways on ArduPilot SITL), so that pair counts in one order."""
     kinds = [r["event"] for r in records if r["event"] in MILESTONES]
-    return [k for i, k in enumerate(kinds) if i == 0 or kinds[i - 1] != k]
+    shape = [k for i, k in enumerate(kinds) if i == 0 or kinds[i - 1] != k]
+    for i in range(len(shape) - 1):
+        if shape[i:i + 2] == ["disarmed", "landed"]:
+            shape[i:i + 2] = ["landed", "disarmed"]
+    return shape
 
 
 def test_stub_flies_the_mission_as_the_real_autopilot_does(sitl: Sitl, sitl_flight,
