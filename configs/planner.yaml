@@ -13,3 +13,4 @@ ransac_distance_m: 0.04       # RANSAC inlier threshold
 min_plane_inliers: 500
 flight_volume_min_m: null     # null: the cloud's bounding box less the clearance
 flight_volume_max_m: null
+hover_margin_m: null          # margin (P7, clearance) per capture; null: expected_hover_error_m

@@ -171,6 +171,12 @@ class PlannerParams:
                                             optional=True, default=None)
     flight_volume_max_m: Vec3 | None = vec3("upper corner of the flight volume",
                                             optional=True, default=None)
+    hover_margin_m: float | None = num("position error every capture must tolerate, in "
+                                       "metres: the cell stays this far inside the image "
+                                       "(P7) and the pose this far beyond clearance_m (P1) "
+                                       "where any candidate allows it (null: the vehicle's "
+                                       "expected_hover_error_m; 0: no such requirement)",
+                                       lo=0, hi=10, optional=True, default=None)
 
 
 def _finish_planner(p: PlannerParams, source: str) -> PlannerParams:

@@ -272,3 +272,12 @@ def p7_cell_margin(positions_m: np.ndarray, yaw_rad: np.ndarray, corners_m: np.n
     slack = np.minimum((th - np.abs(proj.a)) * depth, (tv - np.abs(proj.b)) * depth)
     slack = np.where(np.isfinite(slack) & (depth > 0), slack, -np.abs(depth) - 1.0)
     return slack.reshape(n, 4).min(axis=1)
+
+
+def capture_tolerance_m(p7_margin_m: np.ndarray, p1_margin_m: np.ndarray,
+                        step_m: float) -> np.ndarray:
+    """(n,) m: how far the vehicle may hover off a pose before its photograph breaks the
+    plan, the smaller of the P7 margin (a shift along the plane moves the image by as
+    much) and the clearance it may spend (P1's margin plus the path sampling step it was
+    proved with: what is left beyond ``clearance_m``)."""
+    return np.minimum(p7_margin_m, np.asarray(p1_margin_m) + step_m)

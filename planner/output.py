@@ -21,7 +21,7 @@ import numpy as np
 from mission.georef import Georef
 from mission.path import MissionPath, PathRow, write_path_csv
 from mission.trajectory import format_padded, plan_timing, sample, sample_pitch
-from planner.constraints import NAMES, UNITS
+from planner.constraints import NAMES, UNITS, capture_tolerance_m
 from planner.pipeline import Plan
 from planner.poses import RUNGS
 from planner.verify import Verification
@@ -40,7 +40,26 @@ def capture_tolerances_m(plan: Plan) -> np.ndarray:
     clearance it may spend (P1's margin plus the grid step it was proved with: the
     vehicle stays ``clearance_m`` from every obstacle)."""
     margins = plan.poses.poses.margins
-    return np.minimum(margins["P7"], margins["P1"] + plan.grid.step_m)
+    return capture_tolerance_m(margins["P7"], margins["P1"], plan.grid.step_m)
+
+
+def hover_section(plan: Plan) -> dict:
+    """plan.json's ``hover``: the margin every capture was to keep, where it came from,
+    and the captures whose tolerance stays below it (pose, cell, path row, tolerance:
+    the site allowed no better, or only a split that would not reach it)."""
+    margin = plan.poses.hover_margin_m
+    tolerance = capture_tolerances_m(plan)
+    row_of = {int(k): r for r, k in enumerate(plan.path.pose) if k >= 0}
+    below = [{"pose": i, "cell": int(plan.poses.poses.cell[i]), "path_row": row_of.get(i),
+              "tolerance_m": round(float(t), 4)}
+             for i, t in enumerate(tolerance) if t < margin - 1e-9]
+    given = plan.config.planner.hover_margin_m
+    return {"margin_m": margin,
+            "from": "vehicle expected_hover_error_m" if given is None
+            else "planner hover_margin_m",
+            "tolerance_min_m": _num(tolerance.min()) if len(tolerance) else None,
+            "tolerance_median_m": _num(np.median(tolerance)) if len(tolerance) else None,
+            "below": below}
 
 
 def path_pitch_rad(plan: Plan) -> np.ndarray:
@@ -92,6 +111,7 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
     plane = plan.plane
     cells = plan.cells
     timing = plan_timing(mission_path(plan), cfg.vehicle)
+    tolerance = capture_tolerances_m(plan)
     doc = {
         "inputs": {
             "config": str(cfg.source),
@@ -129,8 +149,10 @@ def plan_document(plan: Plan, verification: Verification | None, cloud_path: Pat
              "ladder": RUNGS[int(plan.poses.rung[i])],
              "view_centre_uv_m": _list(poses.view_centre_uv_m[i]),
              "view_half_m": _list(poses.view_half_m[i]), "cost": float(poses.cost[i]),
-             "margins": {k: _num(v[i]) for k, v in poses.margins.items()}}
+             "margins": {k: _num(v[i]) for k, v in poses.margins.items()},
+             "tolerance_m": _num(tolerance[i])}
             for i in range(len(poses))],
+        "hover": hover_section(plan),
         "margin_units": {k: f"{NAMES[k]} ({UNITS[k]})" for k in NAMES},
         "rejected": [{"cell": r.cell, "constraint": r.constraint, "margin": _num(r.margin),
                       "detail": r.detail, "uncovered_area_m2": round(r.area_m2, 4),

@@ -106,6 +106,14 @@ def candidate_region(plane: Plane, cells: Cells, config: MissionConfig) -> tuple
     return corners.min(axis=0), corners.max(axis=0)
 
 
+def hover_margin_m(config: MissionConfig) -> float:
+    """The capture tolerance every pose should keep (m): the planner's ``hover_margin_m``,
+    else the vehicle's ``expected_hover_error_m``, the number fly-mission and
+    check-mission hold the plan's tolerances against."""
+    given = config.planner.hover_margin_m
+    return config.vehicle.expected_hover_error_m if given is None else given
+
+
 def node_names(plan_poses: PoseResult, start_m: tuple[float, float, float]) -> list[str]:
     """How errors name the tour's nodes: the start, then each pose."""
     names = [f"the start {[round(float(c), 2) for c in start_m]}"]
@@ -156,9 +164,10 @@ def plan_mission(points_m: np.ndarray, config: MissionConfig,
                          f"{p.clearance_m:g} m")
     times["grid"] = clock() - t
     t = clock()
+    hover = hover_margin_m(config)
     result = choose_poses(plane, cells, samples, grid, exact, config.camera, p,
                           max(config.vehicle.settle_position_m,
-                              config.vehicle.expected_hover_error_m), lattice)
+                              config.vehicle.expected_hover_error_m, hover), lattice, hover)
     times["poses"] = clock() - t
     t = clock()
     nodes = np.vstack([start[None], result.poses.position_m])

@@ -79,6 +79,11 @@ class CandidateLattice:
     """How many times a cell's view may be re-cut around what hides part of it."""
     feasible_tolerance: float = 1e-9
     """Margins above minus this count as met (rounding at the boundary)."""
+    margin_shortfall: float = 0.1
+    """With a hover margin: a cell whose best view keeps a capture tolerance short of it
+    by more than this share is split 2 x 2 when that brings every sub-view within this
+    share of it (a split costs three more images; a view 10 % short of a 0.2 m margin,
+    2 cm, is kept)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,6 +144,8 @@ class PoseResult:
     candidates: int
     rung: np.ndarray
     """(k,) per pose, the rung of the repair ladder that placed it (``RUNGS``)."""
+    hover_margin_m: float = 0.0
+    """The capture tolerance every pose was to keep where any candidate allowed it."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -216,18 +223,24 @@ def sample_bounds(samples: PlaneSamples, ptr: np.ndarray, members: np.ndarray,
 
 
 def _candidates(plane: Plane, targets: _Targets, camera: Camera, params: PlannerParams,
-                lattice: CandidateLattice
+                lattice: CandidateLattice, margin_m: float = 0.0
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Positions (m, 3), owning target (m,), distance (m,) and "tilted" (m,) bool (a
-    gimbal's candidate off the cell's normal) of all candidates."""
+    gimbal's candidate off the cell's normal) of all candidates.
+
+    ``margin_m`` grows each target's rectangle by that much on every side: the distances
+    then start where the image holds the cell plus the margin, and the shifts stay
+    within the slack that leaves, so a square-on candidate keeps the cell at least
+    ``margin_m`` inside its image (a level camera: P7 >= margin_m)."""
     th, tv = math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)
-    need = np.maximum(targets.half[:, 0] / th, targets.half[:, 1] / tv)
+    half = targets.half + margin_m
+    need = np.maximum(half[:, 0] / th, half[:, 1] / tv)
     lo = np.maximum(params.min_distance_m, need * (1 + 1e-6))
     frac = np.linspace(0.0, 1.0, lattice.distances) if lattice.distances > 1 else np.zeros(1)
     d = lo[:, None] + (params.max_distance_m - lo)[:, None] * frac[None]  # (t, nd)
     off = np.linspace(-1.0, 1.0, lattice.offsets) if lattice.offsets > 1 else np.zeros(1)
-    slack_u = np.maximum(d * th - targets.half[:, :1], 0.0)
-    slack_v = np.maximum(d * tv - targets.half[:, 1:], 0.0)
+    slack_u = np.maximum(d * th - half[:, :1], 0.0)
+    slack_v = np.maximum(d * tv - half[:, 1:], 0.0)
     du = slack_u[:, :, None, None] * off[None, None, :, None]
     dv = slack_v[:, :, None, None] * off[None, None, None, :]
     shape = du.shape[:2] + (len(off), len(off))
@@ -272,12 +285,38 @@ def _tilted(plane: Plane, targets: _Targets, d: np.ndarray, params: PlannerParam
             np.concatenate([dist, normal_m]))
 
 
+def _lattices(plane: Plane, targets: _Targets, camera: Camera, params: PlannerParams,
+              lattice: CandidateLattice, hover_m: float
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The candidates of ``_candidates`` and (m,) bool "plain"; with a hover margin, also
+    those of the rectangles grown by it (distinct positions only, the plain lattice's
+    first, plain False): the plain ones stay, so a cell placed without the margin is
+    still placed with it."""
+    pos, owner, dist, tilted = _candidates(plane, targets, camera, params, lattice)
+    plain = np.ones(len(pos), dtype=bool)
+    if hover_m <= 0:
+        return pos, owner, dist, tilted, plain
+    grown = _candidates(plane, targets, camera, params, lattice, hover_m)
+    pos, owner, dist, tilted = (np.concatenate([a, b]) for a, b in
+                                zip((pos, owner, dist, tilted), grown, strict=True))
+    plain = np.arange(len(pos)) < len(plain)
+    _, first = np.unique(np.column_stack([owner, pos]), axis=0, return_index=True)
+    keep = np.sort(first)
+    return pos[keep], owner[keep], dist[keep], tilted[keep], plain[keep]
+
+
 def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
            index: ClearanceIndex, camera: Camera, params: PlannerParams,
-           tolerance_m: float, lattice: CandidateLattice):
-    """Choose per target; returns (chosen (t,) int or -1, cand data, margins, failures)."""
+           tolerance_m: float, lattice: CandidateLattice, hover_m: float = 0.0):
+    """Choose per target; returns (chosen (t,) int or -1, cand data, margins, failures).
+
+    With ``hover_m`` > 0 the candidates whose capture tolerance (``C.capture_tolerance_m``)
+    reaches it go first, cheapest first; a target none of them serves (P5) falls back to
+    the candidates P5 is tried on without the margin (and as many of the grown
+    lattice's others), taking the one with the largest tolerance."""
     n_t = len(targets.centre_uv)
-    pos, owner, dist, tilted = _candidates(plane, targets, camera, params, lattice)
+    pos, owner, dist, tilted, plain = _lattices(plane, targets, camera, params, lattice,
+                                                hover_m)
     g = plane.to_world(targets.centre_uv)
     yaw, pitch, wanted = C.aim(pos, g[owner], plane, camera)
     # a level camera's P2 is the thesis's view angle alone (the plan stays today's)
@@ -308,14 +347,56 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
     cost = (gsd_worst / params.max_gsd_m + angle / params.max_view_angle_rad
             + 1.0 - np.clip(metric / tolerance_m, 0.0, 1.0))
     # candidates of each target, the repair ladder's rungs in order (square-on, then
-    # tilted), cheapest first within a rung (infeasible ones last and never tried)
+    # tilted), cheapest first within a rung (infeasible ones last and never tried); with
+    # a hover margin, those that keep it before all others
+    steady = np.ones(m, dtype=bool)
+    spare = np.zeros(m)
+    if hover_m > 0:
+        spare = C.capture_tolerance_m(margins["P7"], margins["P1"], grid.step_m)
+        steady = spare >= hover_m - lattice.feasible_tolerance
     order = np.lexsort((cost, tilted, ~cheap_ok, owner))
-    start = np.searchsorted(owner[order], np.arange(n_t + 1))
-    feasible_count = np.bincount(owner[cheap_ok], minlength=n_t)
-    tries = np.minimum(feasible_count, lattice.occlusion_tries)
+    p5 = _P5(grid, targets, plane.to_world(samples.uv_m), pos, margins["P5"],
+             C.occlusion_skip_m(params.ransac_distance_m))
+    chosen = _first_unoccluded(_queue(order, owner, cheap_ok & steady,
+                                      lattice.occlusion_tries), owner, n_t, p5)
+    if hover_m > 0:  # the rest: the largest tolerance among what the plain lattice tries
+        # and the grown lattice's others (each its own budget: neither crowds the other out)
+        fallback = np.concatenate([_queue(order, owner, cheap_ok & group,
+                                          lattice.occlusion_tries)
+                                   for group in (plain, ~plain & ~steady)])
+        _most_spare(fallback, owner, chosen, spare, p5)
+    return chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins
+
+
+@dataclass(frozen=True, slots=True)
+class _P5:
+    """P5 of (target, candidate) pairs, recorded into ``margins`` as tested."""
+
+    grid: Grid
+    targets: _Targets
+    world_samples: np.ndarray
+    pos: np.ndarray
+    margins: np.ndarray
+    skip_m: float
+
+    def __call__(self, target: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """(len(cand),) share: each candidate's P5 margin on its target's samples."""
+        ptr = self.targets.ptr
+        count = ptr[target + 1] - ptr[target]
+        pts = self.targets.members[_ranges(ptr[target], count)]
+        pair_owner = np.repeat(np.arange(len(cand)), count)
+        value = C.p5_occlusion_margin(self.grid, self.pos[cand], self.world_samples[pts],
+                                      pair_owner, len(cand), self.skip_m)
+        self.margins[cand] = value
+        return value
+
+
+def _first_unoccluded(queue: np.ndarray, owner: np.ndarray, n_t: int, p5: _P5) -> np.ndarray:
+    """(n_t,) per target the first candidate of ``queue`` (its order) that passes P5, or
+    -1: P5 on the next 1, 2, 4, ... of each open target per round."""
+    start = np.searchsorted(owner[queue], np.arange(n_t + 1))
+    tries = np.diff(start)
     chosen = np.full(n_t, -1)
-    skip = C.occlusion_skip_m(params.ransac_distance_m)
-    world_samples = plane.to_world(samples.uv_m)
     rank, width = 0, 1  # P5 on the next `width` candidates of each open target
     while True:
         todo = np.flatnonzero((chosen < 0) & (tries > rank))
@@ -324,19 +405,36 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
         take = np.minimum(width, tries[todo] - rank)
         target = np.repeat(todo, take)
         step = np.arange(len(target)) - np.repeat(np.cumsum(take) - take, take)
-        cand = order[start[target] + rank + step]
-        count = targets.ptr[target + 1] - targets.ptr[target]
-        pts = targets.members[_ranges(targets.ptr[target], count)]
-        pair_owner = np.repeat(np.arange(len(cand)), count)
-        p5 = C.p5_occlusion_margin(grid, pos[cand], world_samples[pts], pair_owner,
-                                   len(cand), skip)
-        margins["P5"][cand] = p5
-        ok = np.flatnonzero(p5 >= 0)  # candidates in cost order within each target
+        cand = queue[start[target] + rank + step]
+        ok = np.flatnonzero(p5(target, cand) >= 0)  # in queue order within each target
         first_target, first = np.unique(target[ok], return_index=True)
         chosen[first_target] = cand[ok[first]]
         rank += width
         width *= 2
-    return chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins
+    return chosen
+
+
+def _most_spare(queue: np.ndarray, owner: np.ndarray, chosen: np.ndarray,
+                spare: np.ndarray, p5: _P5) -> None:
+    """For each target still without a pose (``chosen`` -1, set in place), the candidate
+    of ``queue`` with the largest ``spare`` that passes P5 (the earlier in ``queue`` on a
+    tie): the open targets' candidates in that order, tried as ``_first_unoccluded``
+    tries them."""
+    open_ = queue[chosen[owner[queue]] < 0]
+    if len(open_) == 0:
+        return
+    ranked = open_[np.lexsort((np.arange(len(open_)), -spare[open_], owner[open_]))]
+    found = _first_unoccluded(ranked, owner, len(chosen), p5)
+    chosen[found >= 0] = found[found >= 0]
+
+
+def _queue(order: np.ndarray, owner: np.ndarray, member: np.ndarray,
+           per_target: int) -> np.ndarray:
+    """The first ``per_target`` candidates of each owner among ``member`` (bool), in
+    ``order`` (sorted by owner): the ones P5 may be tried on."""
+    mine = order[member[order]]
+    first = np.searchsorted(owner[mine], owner[mine])
+    return mine[np.arange(len(mine)) - first < per_target]
 
 
 def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
@@ -428,9 +526,11 @@ def _recut(targets: _Targets, t: int, cand: int, pos: np.ndarray, samples: Plane
 def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
                  index: ClearanceIndex, camera: Camera, params: PlannerParams,
                  position_tolerance_m: float,
-                 lattice: CandidateLattice = CandidateLattice()) -> PoseResult:
-    """Pick the cheapest feasible pose for every cell; climb the repair ladder
-    (``RUNGS``) for the rest and report what still fails."""
+                 lattice: CandidateLattice = CandidateLattice(),
+                 hover_margin_m: float = 0.0) -> PoseResult:
+    """Pick the cheapest feasible pose for every cell, among those that keep a capture
+    tolerance of ``hover_margin_m`` where any does; climb the repair ladder (``RUNGS``)
+    for the rest and report what still fails."""
     n = len(cells)
     zeros = np.zeros(n, dtype=np.int64)
     targets = _Targets(cells.centre_uv_m, cells.half_m, cells.ptr, cells.members,
@@ -464,14 +564,27 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
             break
         chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins = _place(
             plane, targets, samples, grid, index, camera, params, position_tolerance_m,
-            lattice)
+            lattice, hover_margin_m)
         place = (pos, dist, yaw, pitch, cost, margins)
         total += len(pos)
         ok = chosen >= 0
+        splits: list[tuple] = []
+        if hover_margin_m > 0 and round_index < rounds - 1:
+            splits, evaluated = _split_for_margin(plane, targets, chosen, margins, samples,
+                                                  grid, index, camera, params,
+                                                  position_tolerance_m, lattice,
+                                                  hover_margin_m)
+            total += evaluated
+            for t, *_ in splits:
+                ok[t] = False
         c = chosen[ok]
         origin = targets.origin[ok]
         accept(c, targets.centre_uv[ok], targets.half[ok], targets.cell[ok],
                np.where(origin == SQUARE, np.where(tilted[c], TILT, SQUARE), origin), place)
+        for _, sub, sub_chosen, sub_place, fix in splits:
+            accept(sub_chosen, sub.centre_uv, sub.half, sub.cell, sub.origin, sub_place)
+            fixes.append(fix)
+        ok = chosen >= 0
         nxt = _Next()
         for t in np.flatnonzero(~ok):
             cell = int(targets.cell[t])
@@ -526,7 +639,65 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
         placed = int((poses.cell == fix.cell).sum())
         fixes[fix_index] = Fix(fix.cell, fix.action, f"{fix.outcome}; {placed} placed")
     return PoseResult(poses, tuple(rejected), tuple(fixes), total,
-                      np.concatenate(out_rung).astype(int))
+                      np.concatenate(out_rung).astype(int), hover_margin_m)
+
+
+def _split_for_margin(plane: Plane, targets: _Targets, chosen: np.ndarray,
+                      margins: dict[str, np.ndarray], samples: PlaneSamples, grid: Grid,
+                      index: ClearanceIndex, camera: Camera, params: PlannerParams,
+                      position_tolerance_m: float, lattice: CandidateLattice,
+                      hover_m: float) -> tuple[list[tuple], int]:
+    """The targets placed short of the hover margin (by more than
+    ``lattice.margin_shortfall``) that a 2 x 2 split brings to it: every sub-view
+    placed and none short by as much (a split that only narrows the gap is not worth
+    its images: the cell keeps its single view and is reported). Returns, per such target, (t, the
+    sub-view targets, their chosen candidates, their ``place`` tuple, the Fix), and how
+    many candidates were evaluated (all sub-views are placed in one ``_place`` call)."""
+    placed = np.flatnonzero(chosen >= 0)
+    spare = C.capture_tolerance_m(margins["P7"][chosen[placed]],
+                                  margins["P1"][chosen[placed]], grid.step_m)
+    enough = hover_m * (1 - lattice.margin_shortfall)
+    sub_half = targets.half[placed] / np.array([2 - params.overlap_x, 2 - params.overlap_y])
+    reach = np.array([math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)])
+    # a sub-view can keep the margin only from where its image holds it plus the margin
+    reachable = ((sub_half + enough) / reach).max(axis=1) <= params.max_distance_m
+    short = (spare < enough) & (targets.splits[placed] < lattice.split_depth) & reachable
+    trial, parent = _Next(), []
+    for t in placed[short]:
+        sub_c, sub_h, sub_ptr, sub_mem = split_cell(_as_cells(targets, t), 0,
+                                                    params.overlap_x, params.overlap_y,
+                                                    samples)
+        for j in range(len(sub_c)):
+            trial.add(sub_c[j], sub_h[j], sub_mem[sub_ptr[j]:sub_ptr[j + 1]],
+                      int(targets.cell[t]), SPLIT, int(targets.splits[t]) + 1,
+                      int(targets.recuts[t]))
+            parent.append(t)
+    if not parent:
+        return [], 0
+    subs = trial.targets()
+    parent = np.array(parent)
+    sub_chosen, pos, owner, dist, yaw, pitch, _, _, cost, sub_margins = _place(
+        plane, subs, samples, grid, index, camera, params, position_tolerance_m, lattice,
+        hover_m)
+    sub_spare = np.where(sub_chosen >= 0, C.capture_tolerance_m(
+        sub_margins["P7"][sub_chosen], sub_margins["P1"][sub_chosen], grid.step_m), -np.inf)
+    out = []
+    for t, single in zip(placed[short], spare[short], strict=True):
+        mine = np.flatnonzero(parent == t)
+        worst = float(sub_spare[mine].min())
+        if worst < enough:
+            continue
+        keep = np.zeros(len(parent), dtype=bool)
+        keep[mine] = True
+        sub = _Targets(subs.centre_uv[keep], subs.half[keep], np.zeros(1, np.int64),
+                       np.zeros(0, np.int64), subs.cell[keep], subs.origin[keep],
+                       subs.splits[keep], subs.recuts[keep])
+        fix = Fix(int(targets.cell[t]), "split 2x2",
+                  f"for the hover margin {hover_m:.3g} m: the best single view keeps "
+                  f"{single:.3f} m, its {len(mine)} sub-views at least {worst:.3f} m")
+        out.append((t, sub, sub_chosen[keep], (pos, dist, yaw, pitch, cost, sub_margins),
+                    fix))
+    return out, len(pos)
 
 
 def _first_cut(cuts: list, plane: Plane, position_m: np.ndarray, yaw_rad: float,

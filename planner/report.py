@@ -34,6 +34,9 @@ def summary_table(document: dict) -> Table:
                  for p in poses]
         table.add_row("worst resolution", f"{max(gsd) * 1e3:.3f} mm/px")
         table.add_row("worst view angle", f"{np.degrees(max(angle)):.1f} deg")
+    hover = document.get("hover")
+    if hover and poses:
+        table.add_row("capture tolerance", _tolerance_text(hover, len(poses)))
     table.add_row("path length", f"{document['path']['length_m']:.1f} m")
     if document["tour"]["straight_line_ordered_path_m"] is not None:
         table.add_row("thesis order (straight lines)",
@@ -42,6 +45,21 @@ def summary_table(document: dict) -> Table:
     times = document["times_s"]
     table.add_row("times", ", ".join(f"{k} {v:.3f} s" for k, v in times.items()))
     return table
+
+
+def _tolerance_text(hover: dict, images: int) -> str:
+    """The captures' tolerances against the hover margin, naming the poses below it."""
+    text = (f"min {hover['tolerance_min_m']:.3f} m, median "
+            f"{hover['tolerance_median_m']:.3f} m; ")
+    below = hover["below"]
+    if hover["margin_m"] <= 0:
+        return text + "no hover margin required"
+    if not below:
+        return text + f"all >= the hover margin {hover['margin_m']:.2f} m"
+    shown = ", ".join(f"{b['pose']} ({b['tolerance_m']:.3f} m)" for b in below[:6])
+    more = f" and {len(below) - 6} more" if len(below) > 6 else ""
+    return (text + f"{len(below)} of {images} below the hover margin "
+            f"{hover['margin_m']:.2f} m: poses {shown}{more}")
 
 
 def ladder_table(document: dict) -> Table | None:

@@ -24,15 +24,18 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def _demo_config_without_hover_margin(tmp_path: Path) -> Path:
-    """The demo mission with ``expected_hover_error_m`` no larger than the settle error:
-    main daa9034 planned its robustness for ``settle_position_m`` alone, so only with
-    this does the comparison below isolate what pitch changed."""
+    """The demo mission with ``expected_hover_error_m`` no larger than the settle error
+    and no ``hover_margin_m``: main daa9034 planned its robustness for
+    ``settle_position_m`` alone, so only with this does the comparison below isolate
+    what pitch changed."""
     configs = tmp_path / "configs"
     shutil.copytree(CONFIGS, configs)
-    vehicle = configs / "vehicle.yaml"
-    text = re.sub(r"(?m)^expected_hover_error_m:.*$", "expected_hover_error_m: 0.1",
-                  vehicle.read_text())
-    vehicle.write_text(text)
+    for name, key, value in (("vehicle.yaml", "expected_hover_error_m", "0.1"),
+                             ("planner.yaml", "hover_margin_m", "0.0")):
+        path = configs / name
+        text, count = re.subn(rf"(?m)^{key}:.*$", f"{key}: {value}", path.read_text())
+        assert count == 1, f"{name} has no {key} line"
+        path.write_text(text)
     return configs / "demo.yaml"
 
 
