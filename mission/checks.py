@@ -275,7 +275,8 @@ def check_tolerances(path: MissionPath, vehicle: VehicleConfig) -> list[Finding]
                     f"{len(tight)} of {len(path.captures)} captures allow less position error "
                     f"than the vehicle's expected_hover_error_m {expected:.2f} m (rows {rows}"
                     f"{more}; tightest {worst:.2f} m at row {worst_row}): expect them retaken "
-                    "or missing; plan with more margin or fly a steadier vehicle")]
+                    "or missing; plan-mission keeps hover_margin_m (default: this error) "
+                    "wherever the site allows and names the rest in plan.json 'hover'")]
 
 
 def _obstacle_index(path: MissionPath, obstacles: Any, limits: CheckLimits) -> Any:

@@ -312,8 +312,8 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
 
     With ``hover_m`` > 0 the candidates whose capture tolerance (``C.capture_tolerance_m``)
     reaches it go first, cheapest first; a target none of them serves (P5) falls back to
-    the candidates P5 is tried on without the margin (and as many of the grown
-    lattice's others), taking the one with the largest tolerance."""
+    the cheapest of the plain lattice's candidates and of the grown lattice's others
+    (``occlusion_tries`` each), taking the one with the largest tolerance."""
     n_t = len(targets.centre_uv)
     pos, owner, dist, tilted, plain = _lattices(plane, targets, camera, params, lattice,
                                                 hover_m)
@@ -360,7 +360,7 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
     chosen = _first_unoccluded(_queue(order, owner, cheap_ok & steady,
                                       lattice.occlusion_tries), owner, n_t, p5)
     if hover_m > 0:  # the rest: the largest tolerance among what the plain lattice tries
-        # and the grown lattice's others (each its own budget: neither crowds the other out)
+        # and the grown lattice's others, each its own budget (neither crowds the other out)
         fallback = np.concatenate([_queue(order, owner, cheap_ok & group,
                                           lattice.occlusion_tries)
                                    for group in (plain, ~plain & ~steady)])
@@ -380,7 +380,13 @@ class _P5:
     skip_m: float
 
     def __call__(self, target: np.ndarray, cand: np.ndarray) -> np.ndarray:
-        """(len(cand),) share: each candidate's P5 margin on its target's samples."""
+        """(len(cand),) share: each candidate's P5 margin on its target's samples (those
+        already tested are not tested again)."""
+        known = ~np.isnan(self.margins[cand])
+        if known.any():
+            value = self.margins[cand].copy()
+            value[~known] = self(target[~known], cand[~known])
+            return value
         ptr = self.targets.ptr
         count = ptr[target + 1] - ptr[target]
         pts = self.targets.members[_ranges(ptr[target], count)]

@@ -1,0 +1,179 @@
+"""The planner keeps the vehicle's hover error as a capture margin (issue 9, "position
+errors feed back"): worked numbers for the grown views, the margin's source, the demo
+plan against it, and the plan with the margin 0 exactly as before."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import json
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mission.config import load_camera, load_mission_config, load_planner_params
+from mission.errors import ConfigError
+from mission.path import read_path_csv
+from planner import constraints as C
+from planner.cli import main
+from planner.pipeline import hover_margin_m
+from planner.plane import Plane
+from planner.poses import SQUARE, CandidateLattice, _candidates, _Targets
+from planner.report import _tolerance_text
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+TAN_H = math.tan(math.radians(15))  # camera.yaml: hfov 30 deg
+TAN_V = TAN_H * 3000 / 4000  # 4000 x 3000 px
+
+
+def _wall() -> Plane:
+    """The plane y = 0 facing -y (u = +x along the wall, v = +z up)."""
+    return Plane(np.zeros(3), np.array([0.0, -1.0, 0.0]), np.array([1.0, 0.0, 0.0]),
+                 np.array([0.0, 0.0, 1.0]), np.zeros(0, np.int64), np.zeros((0, 2)), 0.0, 0)
+
+
+def _one_cell(half_u: float, half_v: float) -> _Targets:
+    one = np.zeros(1, np.int64)
+    return _Targets(np.zeros((1, 2)), np.array([[half_u, half_v]]), np.array([0, 0]),
+                    np.zeros(0, np.int64), one, np.full(1, SQUARE), one, one)
+
+
+def test_tolerance_is_the_smaller_of_p7_and_the_clearance_left() -> None:
+    """P7 0.30 m with P1 0.05 m (+ the 0.20 m step: 0.25 m beyond clearance_m) -> 0.25;
+    P7 0.10 m with P1 0.40 m -> 0.10."""
+    got = C.capture_tolerance_m(np.array([0.30, 0.10]), np.array([0.05, 0.40]), 0.20)
+    assert got == pytest.approx([0.25, 0.10])
+
+
+def test_grown_view_sets_the_distance_where_the_image_holds_the_margin() -> None:
+    """A 2.0 x 1.5 m cell, hfov 30 deg (tan 0.2679; 4:3, vertical tan 0.2010), margin
+    0.2 m: the image must hold 2.4 x 1.9 m, so the nearest candidate stands
+    max(1.2 / 0.2679, 0.95 / 0.2010) = 4.727 m off, where the centred image is
+    2.533 x 1.900 m: P7 = min(0.267, 0.200) = 0.200 m. Without the margin the nearest
+    is min_distance_m 4.0 m (the cell alone needs 3.73 m): P7 = min(0.072, 0.054)."""
+    camera = load_camera(CONFIGS / "camera.yaml")
+    params = dataclasses.replace(load_planner_params(CONFIGS / "planner.yaml"),
+                                 min_distance_m=4.0, max_distance_m=6.5)
+    plane, cell = _wall(), _one_cell(1.0, 0.75)
+    corners = np.array([[[-1.0, 0, -0.75], [1.0, 0, -0.75], [1.0, 0, 0.75],
+                         [-1.0, 0, 0.75]]])
+    expected = {0.0: (4.0, min(4.0 * TAN_H - 1.0, 4.0 * TAN_V - 0.75)),
+                0.2: (0.95 / TAN_V, 0.2)}
+    assert expected[0.2][0] == pytest.approx(4.7273, abs=1e-4)
+    assert expected[0.0][1] == pytest.approx(0.0538, abs=1e-4)
+    for margin, (distance, p7) in expected.items():
+        pos, owner, dist, tilted = _candidates(plane, cell, camera, params,
+                                               CandidateLattice(), margin)
+        assert not tilted.any() and (owner == 0).all()
+        assert dist.min() == pytest.approx(distance, rel=1e-5)
+        assert dist.max() == pytest.approx(6.5)
+        centred = np.flatnonzero((np.abs(pos[:, 0]) < 1e-12) & (np.abs(pos[:, 2]) < 1e-12)
+                                 & (np.abs(dist - distance) < 1e-3))
+        assert len(centred) == 1
+        yaw = C.yaw_facing(pos[centred], np.zeros((1, 3)))
+        got = C.p7_cell_margin(pos[centred], yaw, corners, plane.normal, camera)
+        assert got[0] == pytest.approx(p7, abs=1e-5)
+        # the shifts stay within the slack the grown view leaves: at 6.5 m the image is
+        # 3.484 x 2.613 m, so the camera moves at most 3.484 / 2 - 1.2 = 0.542 m along u
+        assert np.abs(pos[:, 0]).max() == pytest.approx(6.5 * TAN_H - 1.0 - margin)
+
+
+def test_the_margin_comes_from_the_vehicle_unless_the_planner_gives_one(tmp_path) -> None:
+    """planner.yaml's hover_margin_m null (the default): the vehicle's
+    expected_hover_error_m, the number check-mission and fly-mission hold the plan's
+    tolerances against; a number overrides it; a negative one is refused by name."""
+    demo = load_mission_config(CONFIGS / "demo.yaml")
+    assert demo.planner.hover_margin_m is None
+    assert hover_margin_m(demo) == demo.vehicle.expected_hover_error_m == 0.2
+    assert hover_margin_m(dataclasses.replace(demo, planner=dataclasses.replace(
+        demo.planner, hover_margin_m=0.3))) == 0.3
+    bad = tmp_path / "planner.yaml"
+    bad.write_text(re.sub(r"(?m)^hover_margin_m:.*$", "hover_margin_m: -0.1",
+                          (CONFIGS / "planner.yaml").read_text()))
+    with pytest.raises(ConfigError, match="key 'hover_margin_m': -0.1 is out of range"):
+        load_planner_params(bad)
+
+
+def _demo_config(tmp_path: Path, hover_margin: str) -> Path:
+    configs = tmp_path / "configs"
+    shutil.copytree(CONFIGS, configs)
+    planner = configs / "planner.yaml"
+    text, count = re.subn(r"(?m)^hover_margin_m:.*$", f"hover_margin_m: {hover_margin}",
+                          planner.read_text())
+    assert count == 1
+    planner.write_text(text)
+    return configs / "demo.yaml"
+
+
+def test_margin_zero_plans_the_demo_exactly_as_before(tmp_path) -> None:
+    """hover_margin_m 0: main 998de49's demo plan (tests/data, planned before the
+    margin existed, with the same vehicle.yaml): path.csv byte for byte (tolerances
+    included), every pose with its margins and cost, the fixes and the tour."""
+    out = tmp_path / "plan"
+    assert main(["--config", str(_demo_config(tmp_path, "0.0")), "--out", str(out)]) == 0
+    assert (out / "path.csv").read_text() == (DATA / "demo_998de49_path.csv").read_text()
+    want = json.loads((DATA / "demo_998de49_plan.json").read_text())
+    got = json.loads((out / "plan.json").read_text())
+    assert [{k: p[k] for k in want["poses"][0]} for p in got["poses"]] == want["poses"]
+    assert got["fixes"] == want["fixes"] and got["rejected"] == want["rejected"]
+    assert got["tour"]["order"] == want["tour_order"]
+    assert got["path"]["length_m"] == want["path_length_m"]
+    assert got["hover"]["margin_m"] == 0.0 and got["hover"]["below"] == []
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory) -> tuple[Path, str]:
+    """The default demo plan, and what plan-mission printed on stderr."""
+    out = tmp_path_factory.mktemp("hover") / "plan"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        assert main(["--config", str(CONFIGS / "demo.yaml"), "--out", str(out)]) == 0
+    return out, err.getvalue()
+
+
+def test_demo_captures_keep_the_hover_error_or_are_named(demo: tuple[Path, str]) -> None:
+    """Every capture's tolerance_m in path.csv is at least the vehicle's 0.2 m, except
+    the ones plan.json's ``hover.below`` names (pose, path row, tolerance), the ones the
+    site allowed no better: before the margin 10 of 32 were below, the tightest 0.09 m;
+    now at most 7 (5 of them within 1 cm of it, one a sub-view beside the chandelier)."""
+    out, err = demo
+    doc = json.loads((out / "plan.json").read_text())
+    path = read_path_csv(out / "path.csv")
+    hover = doc["hover"]
+    assert hover["margin_m"] == 0.2 and hover["from"] == "vehicle expected_hover_error_m"
+    below = {b["path_row"]: b for b in hover["below"]}
+    for row in path.captures:
+        tolerance = path.rows[row].tolerance_m
+        if row in below:
+            assert tolerance == pytest.approx(below[row]["tolerance_m"], abs=1e-4)
+            assert tolerance < 0.2
+        else:
+            assert tolerance >= 0.2, f"row {row}: tolerance {tolerance} m is not named"
+    assert len(below) <= 7 and min(b["tolerance_m"] for b in below.values()) >= 0.15
+    assert sum(b["tolerance_m"] < 0.19 for b in below.values()) <= 1
+    assert [p["tolerance_m"] for p in doc["poses"]] == pytest.approx(
+        [path.rows[r].tolerance_m for r in sorted(path.captures,
+                                                   key=lambda r: _pose_of(doc, path, r))],
+        abs=1e-4)
+    ver = doc["verification"]
+    assert ver["passed"] and ver["coverage"] >= 0.999
+    fixes = [f for f in doc["fixes"] if "for the hover margin" in f["outcome"]]
+    assert fixes, "some cell was split to keep the margin"
+    summary = _tolerance_text(hover, len(path.captures))
+    assert f"{len(below)} of {len(path.captures)} below the hover margin 0.20 m" in summary
+    assert all(f"{b['pose']} ({b['tolerance_m']:.3f} m)" in summary
+               for b in hover["below"][:6])
+    assert f"{len(below)} of {len(path.captures)} captures allow less" in err
+
+
+def _pose_of(doc: dict, path, row: int) -> int:
+    """The pose a capture row photographs (its planned position is the pose's)."""
+    position = np.array(path.rows[row].position_m)
+    return int(np.argmin([np.linalg.norm(np.array(p["position_m"]) - position)
+                          for p in doc["poses"]]))
