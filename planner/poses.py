@@ -654,11 +654,12 @@ def _split_for_margin(plane: Plane, targets: _Targets, chosen: np.ndarray,
                       position_tolerance_m: float, lattice: CandidateLattice,
                       hover_m: float) -> tuple[list[tuple], int]:
     """The targets placed short of the hover margin (by more than
-    ``lattice.margin_shortfall``) that a 2 x 2 split brings to it: every sub-view
-    placed and none short by as much (a split that only narrows the gap is not worth
-    its images: the cell keeps its single view and is reported). Returns, per such target, (t, the
-    sub-view targets, their chosen candidates, their ``place`` tuple, the Fix), and how
-    many candidates were evaluated (all sub-views are placed in one ``_place`` call)."""
+    ``lattice.margin_shortfall``) that a 2 x 2 split brings to it: every sub-view placed
+    and none short by as much (a split that only narrows the gap is not worth its
+    images: the cell keeps its single view and is reported). Returns, per such target,
+    (t, the sub-view targets, their chosen candidates, their ``place`` tuple, the Fix),
+    and how many candidates were evaluated (all sub-views are placed in one ``_place``
+    call)."""
     placed = np.flatnonzero(chosen >= 0)
     spare = C.capture_tolerance_m(margins["P7"][chosen[placed]],
                                   margins["P1"][chosen[placed]], grid.step_m)
