@@ -52,10 +52,14 @@ class Capture:
     est_down_m: float
     result: int  # 1 taken, 0 failed
     confirmed: bool  # False: the confirmation was "lost" (fault injection)
+    gimbal_pitch_rad: float | None = None  # true, positive up; None: no gimbal
+    gimbal_yaw_rad: float | None = None  # true, relative to the vehicle's heading
 
 
 PoseFn = Callable[[], tuple[tuple[float, float, float, float], tuple[float, float, float]]]
 """Returns ((true n, e, d, yaw), (estimated n, e, d))."""
+GimbalFn = Callable[[], tuple[float, float] | None]
+"""Returns the gimbal's true (pitch, relative yaw) in rad, or None without a gimbal."""
 
 
 class Camera:
@@ -64,8 +68,9 @@ class Camera:
     def __init__(self, flavour: str, mav: M.MAVLink, now_s: Callable[[], float], home: Home,
                  pose: PoseFn, rng: np.random.Generator, fail_probability: float,
                  event: Callable[..., None], present: bool = True,
-                 trigger: bool = False) -> None:
+                 trigger: bool = False, gimbal: GimbalFn | None = None) -> None:
         self.flavour = flavour
+        self.gimbal = gimbal
         self.present = present
         self.trigger = present and trigger and flavour == "px4"
         """PX4's camera_trigger module on the autopilot instead of a camera component."""
@@ -191,8 +196,11 @@ class Camera:
         index = sum(1 for c in self.captures if c.result == 1) if taken else -1
         if self.flavour != "px4" and taken:
             index += 1  # CAMERA_FEEDBACK.img_idx counts from 1
+        g = self.gimbal() if self.gimbal is not None else None
         capture = Capture(index, seq, self.now_s(), n, e, d, yaw, en, ee, ed,
-                          1 if taken else 0, fault == "")
+                          1 if taken else 0, fault == "",
+                          None if g is None else round(g[0], 6),
+                          None if g is None else round(g[1], 6))
         self.captures.append(capture)
         if taken and seq is not None:
             self._by_seq[seq] = capture

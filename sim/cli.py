@@ -12,6 +12,7 @@ from pathlib import Path
 from sim.autopilot import Window
 from sim.commands import VehicleAbort
 from sim.config import Home, SimConfigError, VehicleLimits, load_config
+from sim.gimbal import PX4_OUTPUTS, GimbalSpec
 from sim.signing import KeyFileError, make_key, read_key
 from sim.transport import LinkFaults, LinkSpecError, parse_link
 
@@ -54,6 +55,38 @@ def _non_negative(text: str) -> float:
     if not (math.isfinite(value) and value >= 0.0):
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite number >= 0")
     return value
+
+
+def _pitch_deg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not -90.0 <= value <= 90.0:
+        raise argparse.ArgumentTypeError(f"{text} is outside -90..90 degrees")
+    return value
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} is not a positive number")
+    return value
+
+
+def _gimbal(args: argparse.Namespace) -> GimbalSpec:
+    if args.gimbal_pitch_min > args.gimbal_pitch_max:
+        raise UsageError(f"--gimbal-pitch-min {args.gimbal_pitch_min:g} is above "
+                         f"--gimbal-pitch-max {args.gimbal_pitch_max:g}")
+    return GimbalSpec(present=not args.no_gimbal,
+                      pitch_min_rad=math.radians(args.gimbal_pitch_min),
+                      pitch_max_rad=math.radians(args.gimbal_pitch_max),
+                      rate_rad_s=math.radians(args.gimbal_rate),
+                      report_hz=args.gimbal_report_rate, fail_probability=args.gimbal_fail,
+                      px4_output=args.px4_gimbal)
 
 
 def _speedup(text: str) -> float:
@@ -173,6 +206,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="battery drains four times faster and its voltage sags")
     f.add_argument("--gps-glitch", type=_window, action="append", default=[],
                    metavar="START:DURATION", help="position estimate invalid; repeatable")
+    gm = p.add_argument_group("gimbal (docs/simulator.md, \"Gimbal\")")
+    gm.add_argument("--no-gimbal", action="store_true",
+                    help="no gimbal: answer gimbal commands as the real autopilot without one "
+                         "(PX4 MNT_MODE_IN -1: no ack; ArduPilot MNT1_TYPE 0: FAILED)")
+    gm.add_argument("--px4-gimbal", choices=PX4_OUTPUTS, default="mavlink",
+                    help="PX4: a MAVLink gimbal device, compid 154 (MNT_MODE_OUT 2, default) or "
+                         "servos on AUX, the autopilot as device (MNT_MODE_OUT 0, as the SITL "
+                         "recipe)")
+    gm.add_argument("--gimbal-pitch-min", type=_pitch_deg, default=-90.0, metavar="DEG",
+                    help="lowest pitch, degrees, negative down (default %(default)s)")
+    gm.add_argument("--gimbal-pitch-max", type=_pitch_deg, default=30.0, metavar="DEG",
+                    help="highest pitch, degrees (default %(default)s)")
+    gm.add_argument("--gimbal-rate", type=_positive, default=90.0, metavar="DEG_S",
+                    help="how fast the gimbal turns, degrees per second (default %(default)s)")
+    gm.add_argument("--gimbal-report-rate", type=_non_negative, default=10.0, metavar="HZ",
+                    help="PX4 MAVLink device: GIMBAL_DEVICE_ATTITUDE_STATUS rate "
+                         "(default %(default)s)")
+    gm.add_argument("--gimbal-fail", type=_probability, default=0.0, metavar="P",
+                    help="an accepted pointing command stalls part of the way with "
+                         "probability P (acked, target not reached; seeded)")
     s = p.add_argument_group("MAVLink 2 signing")
     s.add_argument("--signing-key", type=Path, metavar="FILE",
                    help="32-byte key (raw, or 64 hex characters): sign what we send, check "
@@ -221,7 +274,7 @@ def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for -
         reject_commands=args.reject_commands, camera_fail=args.camera_fail,
         mission_capacity=max(0, args.mission_capacity),
         battery_sag=args.battery_sag, gps_glitches=tuple(args.gps_glitch), signing_key=key,
-        require_signing=args.require_signing)
+        require_signing=args.require_signing, gimbal=_gimbal(args))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -18,6 +18,7 @@ import numpy as np
 
 from sim.autopilot import Autopilot
 from sim.camera import Camera
+from sim.gimbal_manager import GimbalManager
 from sim.streams import StreamScheduler
 from sim.wire import CAMERA_COMPID, SYSTEM_ID, mavlink
 
@@ -30,6 +31,7 @@ ARDUPILOT_NAN_ALLOWED: dict[int, frozenset[int]] = {
     M.MAV_CMD_NAV_LAND: frozenset({4}),
     M.MAV_CMD_REQUEST_MESSAGE: frozenset(range(1, 8)),
     M.MAV_CMD_IMAGE_START_CAPTURE: frozenset({5, 6, 7}),
+    M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: frozenset({1, 2, 3, 4}),  # angles or rates (SITL)
 }
 """1-based params where the ArduPilot flavour accepts NaN; anywhere else it is refused."""
 
@@ -83,9 +85,13 @@ class CommandHandler:
     def __init__(self, autopilot: Autopilot, camera: Camera, streams: StreamScheduler,
                  emitters: dict[int, Callable[[], None]], mav_autopilot: M.MAVLink,
                  mav_camera: M.MAVLink | None, rng: np.random.Generator,
-                 rejects: RejectFaults, nan_policy: str, event: Callable[..., None]) -> None:
+                 rejects: RejectFaults, nan_policy: str, event: Callable[..., None],
+                 gimbal: GimbalManager | None = None,
+                 mav_gimbal: M.MAVLink | None = None) -> None:
         self.ap = autopilot
         self.camera = camera
+        self.gimbal = gimbal
+        self.mav_gimbal = mav_gimbal
         self.streams = streams
         self.emitters = emitters
         self.mav_ap = mav_autopilot
@@ -101,17 +107,21 @@ class CommandHandler:
 
     def handle(self, cmd: CommandIn, now_s: float) -> None:
         """Ack (and usually execute) one received command."""
-        if cmd.target_component not in (0, 1) and not (
+        gimbal = (self.gimbal.route(cmd.command, cmd.target_component)
+                  if self.gimbal is not None else None)
+        if cmd.target_component not in (0, 1) and gimbal is None and not (
                 cmd.target_component == CAMERA_COMPID and self.ap.flavour == "px4"):
             return  # not one of our components
-        if self.camera.unanswered(cmd.command, cmd.target_component):
+        if gimbal == "silent" or self.camera.unanswered(cmd.command, cmd.target_component):
             self._event("command_unanswered", command=cmd.command,
                         target_component=cmd.target_component)
             return
         to_camera = (self.ap.flavour == "px4" and self.camera.handles(cmd.command)
-                     and cmd.target_component in (0, CAMERA_COMPID))
+                     and cmd.target_component in (0, CAMERA_COMPID) and gimbal is None)
         to_camera = to_camera or cmd.target_component == CAMERA_COMPID
         mav = self.mav_cam if to_camera and self.mav_cam is not None else self.mav_ap
+        if gimbal == "device" and self.mav_gimbal is not None:
+            mav = self.mav_gimbal
         key = (cmd.src_system, cmd.src_component, cmd.target_component, cmd.command)
         pkey = _params_key(cmd.params)
         seen = self._recent.get(key)
@@ -136,6 +146,13 @@ class CommandHandler:
             result = M.MAV_RESULT_DENIED
         elif to_camera:
             result, after = self.camera_command(cmd)
+        elif gimbal == "failed":
+            result = M.MAV_RESULT_FAILED
+        elif gimbal == "device" and self.gimbal is not None:
+            result, after = self.gimbal.device_command(cmd.command, cmd.params)
+        elif gimbal == "autopilot" and self.gimbal is not None:
+            result = self.gimbal.command(cmd.command, cmd.params,
+                                         (cmd.src_system, cmd.src_component))
         else:
             result, after = self.autopilot_command(cmd, now_s)
         self.executed += 1
@@ -199,6 +216,9 @@ class CommandHandler:
             if not math.isfinite(p[0]):
                 return M.MAV_RESULT_DENIED, None
             msg_id = int(p[0])
+            answer = self.gimbal.request_message(msg_id) if self.gimbal is not None else None
+            if answer is not None:
+                return answer
             sender = self.emitters.get(msg_id)
             if sender is None and ap.flavour == "px4":
                 sender = self.camera.request_message(msg_id, p[1])

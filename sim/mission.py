@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from sim.autopilot import Autopilot
 from sim.camera import Camera
 from sim.config import Home
+from sim.gimbal_manager import GimbalManager
 from sim.kinematics import Multicopter, Target, wrap_pi
 from sim.telemetry import EARTH_RADIUS_M
 from sim.wire import mavlink
@@ -48,10 +49,16 @@ PX4_YAW_ACCEPT_RAD = math.radians(12.0)
 NAV = {M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
        M.MAV_CMD_NAV_RETURN_TO_LAUNCH}
 CAMERA = {M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_DO_DIGICAM_CONTROL}
+GIMBAL = {
+    "px4": {M.MAV_CMD_DO_MOUNT_CONTROL, M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+            M.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE},
+    "ardupilot": {M.MAV_CMD_DO_MOUNT_CONTROL, M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW},
+}
+"""Gimbal items each mission engine runs (PX4 navigator, ArduPilot AP_Mission)."""
 SUPPORTED = {
-    "px4": NAV | CAMERA | {M.MAV_CMD_DO_MOUNT_CONTROL, M.MAV_CMD_DO_CHANGE_SPEED},
-    "ardupilot": NAV | CAMERA | {M.MAV_CMD_CONDITION_YAW, M.MAV_CMD_DO_MOUNT_CONTROL,
-                                 M.MAV_CMD_DO_CHANGE_SPEED},
+    "px4": NAV | CAMERA | GIMBAL["px4"] | {M.MAV_CMD_DO_CHANGE_SPEED},
+    "ardupilot": NAV | CAMERA | GIMBAL["ardupilot"] | {M.MAV_CMD_CONDITION_YAW,
+                                                       M.MAV_CMD_DO_CHANGE_SPEED},
 }
 GLOBAL_FRAMES = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT}
 RELATIVE_FRAMES = {M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -87,8 +94,10 @@ class MissionServer:
 
     def __init__(self, flavour: str, mav: M.MAVLink, autopilot: Autopilot,
                  vehicle: Multicopter, camera: Camera, home: Home,
-                 event: Callable[..., None], capacity: int = 0) -> None:
+                 event: Callable[..., None], capacity: int = 0,
+                 gimbal: GimbalManager | None = None) -> None:
         self.flavour = flavour
+        self.gimbal = gimbal
         self.capacity = capacity  # items the vehicle can store (0: no limit)
         self.mav = mav
         self.ap = autopilot
@@ -358,12 +367,16 @@ class MissionServer:
                 if t is not None:
                     self.vehicle.set_target(Target(t.north_m, t.east_m, t.down_m, yaw, t.land))
             return abs(wrap_pi(self.vehicle.yaw_rad - yaw)) < YAW_REACHED_RAD
+        params = (*it.params, float(it.x), float(it.y), it.z)
         if it.command in CAMERA:
-            params = (*it.params, float(it.x), float(it.y), it.z)
             result, after = self.camera.command(it.command, params)
             self._event("mission_camera", seq=index, result=result)
             if after is not None:
                 after()
+        elif it.command in GIMBAL[self.flavour] and self.gimbal is not None:
+            # At once, as any DO item: the next item does not wait for the gimbal to arrive.
+            result = self.gimbal.mission_command(it.command, params)
+            self._event("mission_gimbal", seq=index, result=result)
         return True
 
     def _step(self, now_s: float) -> None:

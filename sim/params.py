@@ -84,10 +84,13 @@ class ParamStore:
     """Ordered name -> value store; order gives param_index."""
 
     def __init__(self, flavour: str, limits: VehicleLimits, camera: bool = True,
-                 trigger: bool = False) -> None:
+                 trigger: bool = False,
+                 extra: list[tuple[str, float, bool]] | None = None) -> None:
         self.bytewise = flavour == "px4"
         rows = (_px4_defaults(limits, camera and trigger) if self.bytewise
                 else _ardupilot_defaults(limits, camera))
+        rows += [(name, value, INT32 if is_int else REAL32)
+                 for name, value, is_int in extra or ()]  # e.g. the gimbal's (informational)
         self._names = [name for name, _, _ in rows]
         self._values = {name: (float(value), ptype) for name, value, ptype in rows}
 

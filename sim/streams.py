@@ -58,10 +58,12 @@ speed-ups is a few wall milliseconds)."""
 class StreamScheduler:
     """Interval per message id and the next simulated time it is due."""
 
-    def __init__(self, flavour: str, emitters: dict[int, Callable[[], None]]) -> None:
+    def __init__(self, flavour: str, emitters: dict[int, Callable[[], None]],
+                 extra_defaults: dict[int, float] | None = None) -> None:
         self.flavour = flavour
         self.emitters = emitters
-        self._defaults = PX4_DEFAULT_HZ if flavour == "px4" else ARDUPILOT_DEFAULT_HZ
+        self._defaults = (PX4_DEFAULT_HZ if flavour == "px4" else ARDUPILOT_DEFAULT_HZ) | (
+            extra_defaults or {})  # e.g. the gimbal's unasked streams (sim.gimbal_manager)
         self.interval_s: dict[int, float] = {}
         self.next_due_s: dict[int, float] = {}
         for msg_id, hz in self._defaults.items():

@@ -19,6 +19,8 @@ from sim.clock import SimClock
 from sim.commands import CommandHandler, RejectFaults, command_from_message, is_for_us
 from sim.config import Home, VehicleLimits
 from sim.estimate import HoverModel, HoverWander
+from sim.gimbal import GimbalSpec
+from sim.gimbal_manager import GIMBAL_COMPID, GimbalManager
 from sim.kinematics import Battery, BatteryModel, Multicopter
 from sim.mission import MissionServer
 from sim.params import ParamStore
@@ -66,6 +68,7 @@ class SimOptions:
     gps_glitches: tuple[Window, ...] = ()
     signing_key: bytes | None = None
     require_signing: bool = False
+    gimbal: GimbalSpec = field(default_factory=GimbalSpec)
 
 
 class Simulator:
@@ -74,25 +77,34 @@ class Simulator:
     def __init__(self, opts: SimOptions) -> None:
         self.opts = opts
         self.clock = SimClock(opts.speedup)
-        seeds = np.random.SeedSequence(opts.seed).spawn(5)
-        rng_noise, rng_link, rng_camera, rng_cmd, _ = (np.random.default_rng(s) for s in seeds)
+        seeds = np.random.SeedSequence(opts.seed).spawn(6)
+        rng_noise, rng_link, rng_camera, rng_cmd, _, rng_gimbal = (
+            np.random.default_rng(s) for s in seeds)
         self.hover = HoverWander(opts.hover, rng_noise)
         self.log = StateLog(opts.state_log)
         self.transport = UdpTransport(opts.link, opts.link_faults, rng_link, self.clock.now_s)
         self.mav = new_mav(self.transport, AUTOPILOT_COMPID)
         component = opts.flavour == "px4" and opts.camera and not opts.px4_trigger
         self.mav_cam = new_mav(self.transport, CAMERA_COMPID) if component else None
+        g = opts.gimbal
+        device = opts.flavour == "px4" and g.present and g.px4_output == "mavlink"
+        self.mav_gimbal = new_mav(self.transport, GIMBAL_COMPID) if device else None
         self.parser = new_parser()
         self.checker = SignatureChecker(opts.signing_key, opts.require_signing)
         if opts.signing_key is not None:
             setup_outgoing(self.mav, opts.signing_key, 0)
             if self.mav_cam is not None:
                 setup_outgoing(self.mav_cam, opts.signing_key, 0)
+            if self.mav_gimbal is not None:
+                setup_outgoing(self.mav_gimbal, opts.signing_key, 0)
         self.vehicle = Multicopter(opts.limits)
         self.vehicle.response = opts.response
         sag = 4.0 if opts.battery_sag else 1.0
         self.battery = Battery(BatteryModel(sag_factor=sag))
-        self.params = ParamStore(opts.flavour, opts.limits, opts.camera, opts.px4_trigger)
+        self.gimbal = GimbalManager(opts.flavour, g, rng_gimbal, self.mav, self.mav_gimbal,
+                                    self.clock.now_s, lambda: self.vehicle.yaw_rad, self.event)
+        self.params = ParamStore(opts.flavour, opts.limits, opts.camera, opts.px4_trigger,
+                                 self.gimbal.params())
         timing = AutopilotTiming(opts.estimate_ready_s, opts.failsafe_land_after_s,
                                  opts.gps_glitches,
                                  min_link_loss_s=opts.speedup * HOST_STALL_WALL_S)
@@ -103,17 +115,18 @@ class Simulator:
         self.telemetry = Telemetry(self.mav, self.clock, self.ap, self.vehicle, self.battery,
                                    opts.home, self.hover,
                                    opts.gps_early_s if opts.flavour == "ardupilot" else 0.0)
-        self.emitters = self.telemetry.emitters()
-        self.streams = StreamScheduler(opts.flavour, self.emitters)
+        self.emitters = self.telemetry.emitters() | self.gimbal.emitters()
+        self.streams = StreamScheduler(opts.flavour, self.emitters, self.gimbal.default_hz())
         self.camera = Camera(opts.flavour, self.mav_cam or self.mav, self.clock.now_s,
                              opts.home, self._camera_pose, rng_camera, opts.camera_fail,
-                             self.event, present=opts.camera, trigger=opts.px4_trigger)
+                             self.event, present=opts.camera, trigger=opts.px4_trigger,
+                             gimbal=self.gimbal.truth)
         self.commands = CommandHandler(self.ap, self.camera, self.streams, self.emitters,
                                        self.mav, self.mav_cam, rng_cmd,
                                        RejectFaults(opts.reject_commands), opts.nan_policy,
-                                       self.event)
+                                       self.event, self.gimbal, self.mav_gimbal)
         self.mission = MissionServer(opts.flavour, self.mav, self.ap, self.vehicle, self.camera,
-                                     opts.home, self.event, opts.mission_capacity)
+                                     opts.home, self.event, opts.mission_capacity, self.gimbal)
         self.ap.has_mission = self.mission.has_mission
         self.emitters[M.MAVLINK_MSG_ID_MISSION_CURRENT] = self.mission.send_current
         self.commands.mission = self.mission
@@ -144,6 +157,9 @@ class Simulator:
     def _state_record(self, now_s: float) -> None:
         pose = self.vehicle.pose()
         g = ned_to_global(self.opts.home, pose.north_m, pose.east_m, pose.down_m)
+        truth = self.gimbal.truth()
+        gimbal = {} if truth is None else {"gimbal_pitch_rad": round(truth[0], 5),
+                                           "gimbal_yaw_rad": round(truth[1], 5)}
         self.log.write(
             "state", now_s, north_m=round(pose.north_m, 4), east_m=round(pose.east_m, 4),
             down_m=round(pose.down_m, 4), yaw_rad=round(pose.yaw_rad, 4),
@@ -153,7 +169,7 @@ class Simulator:
             landed_state=self.ap.landed_state(), on_ground=pose.on_ground,
             behaviour=self.ap.behaviour, estimate_ok=self.ap.estimate_ok(),
             battery_pct=round(self.battery.charge * 100.0, 2),
-            battery_v=round(self.battery.voltage_v(), 3))
+            battery_v=round(self.battery.voltage_v(), 3), **gimbal)
 
     # ----- inputs --------------------------------------------------------------------------
     def _datagram(self, data: bytes, addr: tuple[str, int], now_s: float) -> None:
@@ -172,7 +188,7 @@ class Simulator:
                 if msg.get_type() == "BAD_DATA":
                     continue
                 if msg.get_srcSystem() == SYSTEM_ID and msg.get_srcComponent() in (
-                        AUTOPILOT_COMPID, CAMERA_COMPID):
+                        AUTOPILOT_COMPID, CAMERA_COMPID, GIMBAL_COMPID):
                     continue  # our own echo
                 self.transport.add_peer(addr)
                 self._message(msg, now_s)
@@ -222,6 +238,9 @@ class Simulator:
             if self.opts.flavour == "ardupilot" and is_for_us(msg.target_system):
                 self.streams.request_data_stream(msg.req_stream_id, msg.req_message_rate,
                                                  bool(msg.start_stop), now_s)
+        elif kind == "GIMBAL_MANAGER_SET_PITCHYAW":
+            if is_for_us(msg.target_system) and msg.target_component in (0, AUTOPILOT_COMPID):
+                self.gimbal.set_pitchyaw_message(msg)
         elif kind == "SETUP_SIGNING":
             self.event("setup_signing_ignored", src=msg.get_srcSystem())
 
@@ -245,6 +264,7 @@ class Simulator:
         if self.hover.active:
             self.vehicle.goal_offset = self.hover.goal_offset(now_s)
         self.vehicle.step(dt)
+        self.gimbal.update(now_s, dt)
         speed = float(math.sqrt(float(self.vehicle.vel @ self.vehicle.vel)))
         self.battery.step(dt, self.ap.armed, speed)
         self.ap.update(now_s, self.battery.charge)
@@ -263,7 +283,13 @@ class Simulator:
                        hover_wander_m=o.hover.wander_m, estimate_error_m=o.hover.error_m,
                        position_noise_m=o.hover.noise_m,
                        response=list(o.response) if o.response else None,
-                       gps_early_s=o.gps_early_s)
+                       gps_early_s=o.gps_early_s, gimbal=o.gimbal.present,
+                       gimbal_compid=GIMBAL_COMPID if self.mav_gimbal is not None else (
+                           AUTOPILOT_COMPID if o.gimbal.present else None),
+                       gimbal_px4_output=o.gimbal.px4_output if o.flavour == "px4" else None,
+                       gimbal_pitch_min_rad=o.gimbal.pitch_min_rad,
+                       gimbal_pitch_max_rad=o.gimbal.pitch_max_rad,
+                       gimbal_rate_rad_s=o.gimbal.rate_rad_s)
         state_period = 1.0 / o.state_log_rate_hz if o.state_log_rate_hz > 0 else math.inf
         try:
             while not self._stop:
@@ -279,6 +305,8 @@ class Simulator:
                     refresh_outgoing(self.mav)
                     if self.mav_cam is not None:
                         refresh_outgoing(self.mav_cam)
+                    if self.mav_gimbal is not None:
+                        refresh_outgoing(self.mav_gimbal)
                 self.streams.emit_due(now)
                 self.camera.update(now)
                 self.transport.flush(now)
@@ -289,6 +317,7 @@ class Simulator:
                            now + MAX_STEP_S, self._next_state_s if self.log.enabled else math.inf)
                 if self.mav_cam is not None:
                     wake = min(wake, self.camera.next_heartbeat_s)
+                wake = min(wake, self.gimbal.next_due_s())
                 self.transport.wait(self.clock.wall_delay_s(wake))
         finally:
             now = self.clock.now_s()
