@@ -247,3 +247,57 @@ def test_capture_record_carries_the_true_gimbal_pitch(tmp_path: Path) -> None:
     assert len(captures) == 2
     assert -10.0 < math.degrees(captures[0]["gimbal_pitch_rad"]) <= 0.0
     assert math.degrees(captures[1]["gimbal_pitch_rad"]) == pytest.approx(-45.0, abs=0.01)
+
+
+def upload(gcs: Gcs, items: list[tuple[int, int, tuple[float, ...], int, int, float]]) -> int:
+    """Upload (frame, command, params 1-4, x, y, z) items; the MISSION_ACK type."""
+    gcs.m.mav.mission_count_send(1, 1, len(items), 0)
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        msg = gcs.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 1.0)
+        if msg is None:
+            continue
+        if msg.get_type() == "MISSION_ACK":
+            return msg.type
+        frame, command, params, x, y, z = items[msg.seq]
+        gcs.m.mav.mission_item_int_send(1, 1, msg.seq, frame, command, 0, 1, *params, x, y, z,
+                                        0)
+    raise AssertionError("no MISSION_ACK")
+
+
+REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+CMD = M.MAV_FRAME_MISSION
+CAPTURE = (CMD, M.MAV_CMD_IMAGE_START_CAPTURE, (0, 0, 1, 1), 0, 0, 0.0)
+
+
+@pytest.mark.parametrize(("autopilot", "gimbal_items", "expected_deg"), [
+    ("px4", [(CMD, CONFIGURE, (-2, -2, -1, -1), 0, 0, 0.0),
+             (CMD, PITCHYAW, (-45, 0, NAN, NAN), 0, 0, 0.0)], -45.0),
+    ("px4", [(CMD, PITCHYAW, (-45, 0, NAN, NAN), 0, 0, 0.0)], 0.0),  # never took control
+    ("px4", [(CMD, M.MAV_CMD_DO_MOUNT_CONTROL, (-45, 0, 0, 0), 0, 0, 2.0)], -45.0),
+    ("ardupilot", [(CMD, PITCHYAW, (-45, 0, NAN, NAN), 0, 0, 0.0)], -45.0),
+    ("ardupilot", [(CMD, M.MAV_CMD_DO_MOUNT_CONTROL, (-45, 0, 0, 0), 0, 0, 2.0)], -45.0),
+], ids=["px4-configure-pitchyaw", "px4-pitchyaw-without-control", "px4-mount-control",
+        "ardupilot-pitchyaw", "ardupilot-mount-control"])
+def test_mission_gimbal_items_run_as_the_real_mission_engines(
+        tmp_path: Path, autopilot: str, gimbal_items: list, expected_deg: float) -> None:
+    takeoff = (REL, M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN), 0, 0, 2.0)
+    hover = (REL, M.MAV_CMD_NAV_WAYPOINT, (2.0, 0, 0, NAN), 0, 0, 2.0)  # hold 2 s
+    land = (REL, M.MAV_CMD_NAV_LAND, (0, 0, 0, NAN), 0, 0, 0.0)
+    # ArduPilot runs the DO items after a NAV item once the next NAV item starts.
+    items = [takeoff, *gimbal_items, hover, CAPTURE, land]
+    if autopilot == "ardupilot":
+        items = [(REL, M.MAV_CMD_NAV_WAYPOINT, (0, 0, 0, 0), 0, 0, 0.0), *items]  # home
+    with sim(tmp_path, autopilot) as (gcs, log):
+        assert upload(gcs, items) == M.MAV_MISSION_ACCEPTED
+        time.sleep(gcs.wall_s(1.5))  # the estimate is ready after 1 s
+        if autopilot == "ardupilot":
+            assert gcs.command_ack(M.MAV_CMD_DO_SET_MODE, 1, 4).result == 0  # GUIDED
+        assert gcs.command_ack(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+        assert gcs.command_ack(M.MAV_CMD_MISSION_START, 0, 0).result == 0
+        assert gcs.recv(["CAMERA_IMAGE_CAPTURED", "CAMERA_FEEDBACK"], gcs.wall_s(20.0))
+    records = read_jsonl(log)
+    runs = [r for r in records if r.get("event") == "mission_gimbal"]
+    assert [r["result"] for r in runs][-1] == (2 if expected_deg == 0.0 else 0)
+    capture = next(r for r in records if r["kind"] == "capture")
+    assert math.degrees(capture["gimbal_pitch_rad"]) == pytest.approx(expected_deg, abs=0.01)
