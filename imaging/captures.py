@@ -2,9 +2,11 @@
 the flight client logged (flight.jsonl) and the planned pitch (path.csv).
 
 The state log's NED pose is turned into the cloud frame with the same alignment the flight
-client used (mission/frames.py). The state log has no camera pitch (sim-vehicle has no
-gimbal): the pitch is the planned one from path.csv (``PathRow.pitch_rad`` where the path
-reader provides it, else 0).
+client used (mission/frames.py). The camera's pitch is the gimbal's true pitch at the
+shutter when the state log has it (``gimbal_pitch_rad``, positive up; null: no gimbal, the
+camera is fixed level) and its yaw adds the gimbal's yaw relative to the vehicle; a log
+without these keys (an older sim-vehicle) falls back to the planned pitch from path.csv
+(``PathRow.pitch_rad`` where the path reader provides it, else 0).
 """
 
 from __future__ import annotations
@@ -138,9 +140,15 @@ def read_captures(flight_dir: Path, vehicle: VehicleConfig,
             continue
         row = rows.get(index, capture_rows[index] if index < len(capture_rows) else None)
         pitch = float(getattr(mission.rows[row], "pitch_rad", 0.0)) if row is not None else 0.0
+        gimbal_yaw = 0.0
+        if "gimbal_pitch_rad" in record:  # the true gimbal attitude at the shutter
+            pitch = (0.0 if record["gimbal_pitch_rad"] is None
+                     else _number(record, "gimbal_pitch_rad", where))
+            if record.get("gimbal_yaw_rad") is not None:
+                gimbal_yaw = _number(record, "gimbal_yaw_rad", where)
         cloud = alignment.to_cloud(NedSetpoint(
             _number(record, "north_m", where), _number(record, "east_m", where),
-            _number(record, "down_m", where), _number(record, "yaw_rad", where)))
+            _number(record, "down_m", where), _number(record, "yaw_rad", where) + gimbal_yaw))
         t_s = _number(record, "t_s", where)
         wall = None
         if start is not None:
