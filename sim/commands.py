@@ -211,7 +211,10 @@ class CommandHandler:
             if not (math.isfinite(p[0]) and math.isfinite(p[1])):
                 return M.MAV_RESULT_DENIED, None
             ok = self.streams.set_message_interval(int(p[0]), p[1], now_s)
-            return (M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED), None
+            # PX4 answers a message it has no stream for with FAILED (PX4_ERROR in
+            # MavlinkReceiver::set_message_interval; seen for MOUNT_STATUS), ArduPilot DENIED.
+            refused = M.MAV_RESULT_FAILED if ap.flavour == "px4" else M.MAV_RESULT_DENIED
+            return (M.MAV_RESULT_ACCEPTED if ok else refused), None
         if c == M.MAV_CMD_REQUEST_MESSAGE:
             if not math.isfinite(p[0]):
                 return M.MAV_RESULT_DENIED, None

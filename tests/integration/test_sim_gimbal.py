@@ -215,6 +215,8 @@ def test_no_gimbal_answers_as_the_real_autopilot_without_one(tmp_path: Path,
         else:
             assert requested == {280: 0, 281: 0, 285: 0, 158: 4, 283: 4}
         assert gcs.command_ack(M.MAV_CMD_SET_MESSAGE_INTERVAL, 285, 100_000).result == 0
+        no_stream = gcs.command_ack(M.MAV_CMD_SET_MESSAGE_INTERVAL, 158, 100_000).result
+        assert no_stream == (M.MAV_RESULT_FAILED if autopilot == "px4" else M.MAV_RESULT_DENIED)
         assert gcs.recv(["GIMBAL_DEVICE_ATTITUDE_STATUS", "GIMBAL_MANAGER_INFORMATION",
                          "GIMBAL_MANAGER_STATUS"], gcs.wall_s(2.0)) is None
         assert gcs.recv("HEARTBEAT", 0.1, lambda m: m.get_srcComponent() == GIMBAL) is None
