@@ -117,6 +117,8 @@ class Autopilot(ABC):
         self._estimate_was_ok = False
         # The mission engine (sim.mission) says whether a mission is stored.
         self.has_mission: Callable[[], bool] = lambda: False
+        # Called when a landing starts (the gimbal manager levels the gimbal on PX4).
+        self.on_land: Callable[[], None] = lambda: None
 
     # ----- shared state ------------------------------------------------------------------
     def estimate_ok(self) -> bool:
@@ -192,6 +194,7 @@ class Autopilot(ABC):
         n, e, _ = v.stopping_point()
         self.behaviour = "land"
         v.set_target(Target(n, e, 0.0, v.yaw_rad, land=True), restart_lag=True)
+        self.on_land()
 
     def _takeoff(self, height_m: float) -> None:
         v = self.vehicle

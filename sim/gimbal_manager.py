@@ -179,6 +179,18 @@ class GimbalManager:
             self.primary = me
         return self.command(command, params, me)
 
+    def landing(self) -> None:
+        """PX4's navigator on a landing (Land::on_activation, a mission's land item): take
+        control, set the gimbal neutral, release control. So a client that had control
+        has lost it and must configure again."""
+        if self.flavour != "px4" or not self.present:
+            return
+        me = (1, 1)
+        self.primary = me
+        self.command(PITCHYAW, (0, 0, NAN, NAN, NEUTRAL, 0, 0), me)
+        self._configure((-3, -3, -1, -1), me)
+        self._event("gimbal_neutral_on_landing")
+
     def _configure(self, params: Sequence[float], src: tuple[int, int]) -> None:
         new = list(self.primary)
         for i, (p, mine) in enumerate(zip(params[:2], src, strict=True)):

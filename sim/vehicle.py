@@ -128,6 +128,7 @@ class Simulator:
         self.mission = MissionServer(opts.flavour, self.mav, self.ap, self.vehicle, self.camera,
                                      opts.home, self.event, opts.mission_capacity, self.gimbal)
         self.ap.has_mission = self.mission.has_mission
+        self.ap.on_land = self.gimbal.landing
         self.emitters[M.MAVLINK_MSG_ID_MISSION_CURRENT] = self.mission.send_current
         self.commands.mission = self.mission
         self._last_t_s = 0.0

@@ -122,3 +122,17 @@ def test_without_a_gimbal_the_routes_are_the_real_ones():
     assert ap.request_message(158) == (M.MAV_RESULT_FAILED, None)
     result, sender = ap.request_message(285)
     assert result == M.MAV_RESULT_ACCEPTED and sender is not None
+
+
+def test_px4_landing_levels_the_gimbal_and_takes_control_away():
+    g, _, _ = _manager("px4")
+    me = (255, 190)
+    g.command(CONFIGURE, (255, 190, -1, -1, 0, 0, 0), me)
+    g.command(PITCHYAW, (-60, 0, NAN, NAN, 0, 0, 0), me)
+    g.landing()
+    assert g.device.target_pitch_rad == 0.0 and g.primary == (0, 0)
+    assert g.command(PITCHYAW, (-60, 0, NAN, NAN, 0, 0, 0), me) == M.MAV_RESULT_DENIED
+    ap, _, _ = _manager("ardupilot")
+    ap.command(PITCHYAW, (-60, 0, NAN, NAN, 0, 0, 0), me)
+    ap.landing()
+    assert math.degrees(ap.device.target_pitch_rad) == pytest.approx(-60.0)
