@@ -247,9 +247,14 @@ def test_capture_record_carries_the_true_gimbal_pitch(tmp_path: Path) -> None:
                               target_component=M.MAV_COMP_ID_CAMERA)
         assert ack.result == M.MAV_RESULT_ACCEPTED
         assert gcs.recv("CAMERA_IMAGE_CAPTURED", 2.0, lambda m: m.image_index == 1)
-    captures = [r for r in read_jsonl(log) if r["kind"] == "capture"]
+    records = read_jsonl(log)
+    captures = [r for r in records if r["kind"] == "capture"]
     assert len(captures) == 2
-    assert -10.0 < math.degrees(captures[0]["gimbal_pitch_rad"]) <= 0.0
+    commanded_s = next(r["t_s"] for r in records if r.get("event") == "gimbal_command")
+    # From level towards -45 at 30 deg/s: where it truly was when the shutter opened (within
+    # one simulator step, 0.05 s), however late the client's capture command came.
+    expected = max(-45.0, -RATE_DEG_S * (captures[0]["t_s"] - commanded_s))
+    assert math.degrees(captures[0]["gimbal_pitch_rad"]) == pytest.approx(expected, abs=2.0)
     assert math.degrees(captures[1]["gimbal_pitch_rad"]) == pytest.approx(-45.0, abs=0.01)
 
 
