@@ -37,3 +37,6 @@ capture_passes: 1             # revisits of missing captures before returning ho
 setpoint_feed_forward: none   # none, velocity or acceleration (with position and yaw)
 max_cross_track_m: 0.45       # off the planned segment by more: hold (0.75 x demo clearance)
 estimate_hysteresis_s: 1.0    # a position-estimate change counts after lasting this long
+# gimbal pointing (docs/flying.md, "Pointing the gimbal")
+gimbal_pitch_tolerance_deg: 2.0 # capture once the measured pitch is this close to the planned
+gimbal_settle_timeout_s: 5.0  # wait this long for the gimbal at a capture, else a miss

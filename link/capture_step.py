@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 from link.camera import Confirmation
 from link.capture_policy import CapturePolicy, Chooser, Sample, Verdict, capture_tolerance_m
+from link.commands import CommandDenied, LinkTimeout
+from link.gimbal import Pointing
 from link.results import CaptureRecord, MissingCapture, MissReason, Outcome
 from link.session import Abort, Session, ned_distance_m
 from link.telemetry import VehicleState
@@ -49,6 +51,9 @@ class Miss:
     best_m: float = math.inf  # the best score seen in the window
     camera: str = ""  # NOT_CONFIRMED: what the camera's attempts ended with
     unconfirmed: bool = False  # NOT_CONFIRMED: triggered and acked, the image may exist
+    pitch_rad: float = 0.0  # GIMBAL_NOT_SETTLED: the planned pitch
+    measured_rad: float | None = None  # GIMBAL_NOT_SETTLED: the gimbal's last report
+    pitch_tolerance_rad: float = 0.0  # GIMBAL_NOT_SETTLED: the pitch error it allowed
 
     def text(self) -> str:
         """One line for people, derived from ``kind`` and the numbers."""
@@ -58,6 +63,12 @@ class Miss:
             return (f"never within the tolerance of {self.tolerance_m:.2f} m (yaw within "
                     f"{math.degrees(self.max_yaw_rad):.1f} deg) during the "
                     f"{self.window_s:g} s window; best {self.best_m:.2f} m")
+        if self.kind is MissReason.GIMBAL_NOT_SETTLED:
+            where = ("no gimbal attitude report" if self.measured_rad is None else
+                     f"gimbal at {math.degrees(self.measured_rad):.1f} deg")
+            return (f"{where}, not within {math.degrees(self.pitch_tolerance_rad):.1f} deg of the "
+                    f"planned pitch {math.degrees(self.pitch_rad):.1f} deg within "
+                    f"{self.window_s:g} s")
         return self.camera
 
 
@@ -80,6 +91,19 @@ def sample_of(target: NedSetpoint, s: VehicleState) -> Sample | None:
                   speed_m_s=s.speed_m_s,
                   yaw_error_rad=abs(wrap_pi(s.pose.yaw_rad - target.yaw_rad)),
                   accuracy_m=s.estimate_accuracy_m)
+
+
+def pitch_fields(pointing: Pointing | None, measured_rad: float | None) -> dict:
+    """The gimbal's part of a capture record: commanded and measured pitch (at the
+    trigger), their difference, the settle wait (nothing when no gimbal was pointed)."""
+    if pointing is None:
+        return {}
+    error = None if measured_rad is None else abs(measured_rad - pointing.commanded_rad)
+    return {"pitch_commanded_rad": round(pointing.commanded_rad, 5),
+            "pitch_measured_rad": None if measured_rad is None else round(measured_rad, 5),
+            "pitch_error_rad": None if error is None else round(error, 5),
+            "gimbal_waited_s": round(pointing.waited_s, 3),
+            "gimbal_commands": pointing.commands}
 
 
 def pose_errors(planned: CloudPose, actual: CloudPose) -> tuple[float, float]:
@@ -140,6 +164,14 @@ class CaptureStep:
         target = self.alignment.to_ned(row_pose(row))
         s.stream.hold(target)
         s.pause(row.hold_s if row.hold_s > 0 else s.vehicle.hold_s)
+        pointing = self.settle_gimbal(row)
+        if pointing is not None and not pointing.settled:
+            self.record_missing(k, row_index, Miss(
+                MissReason.GIMBAL_NOT_SETTLED, window_s=s.vehicle.gimbal_settle_timeout_s,
+                pitch_tolerance_rad=s.vehicle.gimbal_pitch_tolerance_rad,
+                pitch_rad=row.pitch_rad,
+                measured_rad=pointing.measured_rad))
+            return
         policy = self.policy(row)
         state, chooser = self._choose_moment(target, policy)
         if state is None:
@@ -148,6 +180,7 @@ class CaptureStep:
         sample = sample_of(target, state)
         # a link loss inside raises LinkLost; the retry at this row continues the same
         # capture (same sequence number, the image asked for by index first)
+        measured = None if s.gimbal is None else s.gimbal.measured_rad()
         result = s.camera.capture(k, poll=s.poll)
         if not isinstance(result, Confirmation):
             s.poll()  # a link lost meanwhile: retried at this row once it is back
@@ -164,7 +197,9 @@ class CaptureStep:
                                time_s=state.position_time_s or s.clock.now_s(),
                                image_index=result.image_index, attempts=result.attempts,
                                speed_m_s=sample.speed_m_s, accuracy_m=sample.accuracy_m,
-                               tolerance_m=policy.tolerance_m)
+                               tolerance_m=policy.tolerance_m,
+                               pitch_commanded_rad=None if pointing is None else row.pitch_rad,
+                               pitch_measured_rad=measured)
         self.captures.append(record)
         s.log.event("capture", index=k, row=row_index, image_index=result.image_index,
                     planned=pose_dict(planned), actual=pose_dict(actual),
@@ -177,7 +212,28 @@ class CaptureStep:
                     waited_s=round(sample.time_s - chooser.start_s, 3),
                     time_s=round(record.time_s, 3), confirmed_s=round(result.time_s, 3),
                     attempts=result.attempts, confirmation=result.source,
-                    sequence=result.sequence)
+                    sequence=result.sequence, **pitch_fields(pointing, measured))
+
+    def point_ahead(self, row_index: int) -> None:
+        """Command the gimbal to the capture row's pitch now, while the vehicle flies
+        there (no wait: ``settle_gimbal`` confirms it at the row)."""
+        gimbal = self.session.gimbal
+        if gimbal is None:
+            return
+        pitch = self.path.rows[row_index].pitch_rad
+        try:
+            gimbal.point(pitch, poll=self.session.poll)
+        except (CommandDenied, LinkTimeout) as error:
+            self.session.log.event("gimbal_refused", row=row_index, reason=str(error),
+                                   time_s=self.session.clock.now_s())
+
+    def settle_gimbal(self, row: PathRow) -> Pointing | None:
+        """Wait for the gimbal to report the row's pitch (None: no gimbal in use)."""
+        s = self.session
+        if s.gimbal is None:
+            return None
+        return s.gimbal.settle(row.pitch_rad, s.vehicle.gimbal_pitch_tolerance_rad,
+                               s.vehicle.gimbal_settle_timeout_s, poll=s.poll)
 
     def record_missing(self, k: int, row_index: int, miss: Miss) -> None:
         """Log a missing capture; on_missing_capture abort ends the mission here."""

@@ -253,18 +253,6 @@ class _Refused(Exception):
     pass
 
 
-def _refuse_pitch(path) -> None:
-    """A path that pitches the camera is refused (even with --force): this client points
-    no gimbal yet, and flying it level would silently take other images than planned."""
-    pitched = path.pitched
-    if pitched:
-        row = path.rows[pitched[0]]
-        raise _Refused(f"{path.source}: row {pitched[0]}: pitch {row.pitch_rad:.3f} rad "
-                       f"({len(pitched)} rows pitch the camera): this vehicle/client cannot "
-                       "point a gimbal; plan with gimbal_pitch_min_deg = "
-                       "gimbal_pitch_max_deg = 0")
-
-
 def _mission_georef(config: Path):
     """The georeference mission mode needs (WGS-84 items), from a mission file."""
     from mission.export import require_georef
@@ -310,7 +298,6 @@ def _main(argv: Sequence[str] | None) -> int:
                              "vehicle itself)")
         georef = _mission_georef(args.config)
     try:
-        _refuse_pitch(path)
         _check(path, vehicle, args.config, args.force, console)
     except _Refused as error:
         print(f"{PROG}: error: {error}", file=sys.stderr)

@@ -4,13 +4,15 @@ The mission's duration (climb and descent included) against ``battery_budget_s``
 battery above ``battery_min_percent``, the vehicle not already armed, a camera that can
 take and confirm a photograph (``link.camera_check``; before the estimate's wait, which
 can take a minute), and a valid position estimate within ``arm_timeout_s`` (else the
-vehicle is asked to arm once, so that its own reasons are reported).
+vehicle is asked to arm once, so that its own reasons are reported). A path that
+pitches the camera needs a gimbal reaching every pitch (``link.gimbal_check``).
 """
 
 from __future__ import annotations
 
-from link import camera_check
+from link import camera_check, gimbal_check
 from link.actions import Actions
+from link.gimbal import GimbalClient
 from link.results import Outcome
 from link.session import Abort, Session
 from mission.path import MissionPath
@@ -40,6 +42,7 @@ def preflight(session: Session, actions: Actions, path: MissionPath) -> None:
                                      "before starting a mission")
     if s.options.camera_check:
         check_camera(s)  # before the estimate's wait: it can take a minute
+    check_gimbal(s, path)  # never skipped: a pitched path flown level takes other images
     if not s.telemetry.position_valid():
         s.note("waiting for the vehicle's position estimate")
         got = s.wait(lambda st: s.telemetry.position_valid(st), v.arm_timeout_s)
@@ -60,3 +63,25 @@ def check_camera(session: Session) -> None:
     if not verdict.ok:
         raise Abort(Outcome.REFUSED, verdict.fix)
     s.note(f"camera: {verdict.how}")
+
+
+def check_gimbal(session: Session, path: MissionPath) -> None:
+    """Refuse before arming when the path pitches the camera and the vehicle has no gimbal
+    reaching every planned pitch; on success the session gets its ``GimbalClient``."""
+    s = session
+    if not gimbal_check.pitched_captures(path):
+        return  # a level path flies as before, with or without a gimbal
+    client = GimbalClient(s.link, s.commander, s.clock, autopilot=s.flavour.name)
+    info = client.discover(poll=s.poll)
+    limits = None if info is None else (info.pitch_min_rad, info.pitch_max_rad)
+    verdict = gimbal_check.judge(path, s.flavour.name, limits)
+    s.log.event("gimbal_check", ok=verdict.ok, component_id=None if info is None
+                else info.component_id, gimbal_device_id=None if info is None
+                else info.gimbal_device_id, pitch_min_rad=None if limits is None
+                else round(limits[0], 5), pitch_max_rad=None if limits is None
+                else round(limits[1], 5))
+    if not verdict.ok:
+        raise Abort(Outcome.REFUSED, verdict.message)
+    s.gimbal = client
+    s.note(f"gimbal: pitch {limits[0]:.2f} .. {limits[1]:.2f} rad (component "
+           f"{info.component_id})")

@@ -95,8 +95,20 @@ def summary_table(result: FlightResult) -> Table:
                      + ("" if result.max_cross_track_m is None else
                         f"; max cross-track {result.max_cross_track_m:.2f} m"
                         + (f" ({result.track_holds} holds)" if result.track_holds else ""))
+                     + pitch_summary(result)
                      + f"; vehicle {result.vehicle_left}")
     return table
+
+
+def pitch_summary(result: FlightResult) -> str:
+    """``; worst pitch error 0.40 deg (row 7)`` over the captures the gimbal pointed."""
+    errors = [(abs(c.pitch_measured_rad - c.pitch_commanded_rad), c.row)
+              for c in result.captures
+              if c.pitch_commanded_rad is not None and c.pitch_measured_rad is not None]
+    if not errors:
+        return ""
+    worst, row = max(errors)
+    return f"; worst pitch error {math.degrees(worst):.2f} deg (row {row})"
 
 
 def print_summary(result: FlightResult, console: Console | None = None) -> None:

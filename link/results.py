@@ -43,6 +43,8 @@ class CaptureRecord:
     speed_m_s: float | None = None  # at the trigger
     accuracy_m: float | None = None  # the estimator's own, at the trigger
     tolerance_m: float | None = None  # the error this capture was allowed
+    pitch_commanded_rad: float | None = None  # the gimbal pitch asked for (None: not pointed)
+    pitch_measured_rad: float | None = None  # the gimbal's own report at the trigger
 
 
 class MissReason(enum.Enum):
@@ -51,6 +53,7 @@ class MissReason(enum.Enum):
     OUT_OF_TOLERANCE = "out_of_tolerance"  # no moment of the window within its tolerance
     NO_POSITION = "no_position"  # no position from the vehicle during the window
     NOT_CONFIRMED = "not_confirmed"  # the camera failed or never confirmed the image
+    GIMBAL_NOT_SETTLED = "gimbal_not_settled"  # the gimbal never reported the planned pitch
 
 
 @dataclass(frozen=True, slots=True)

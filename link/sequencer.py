@@ -235,6 +235,8 @@ class Sequencer:
                 previous = rows[order[n - 1]] if n > 0 else None
                 if previous is not None or resume_from is not None:
                     s.reporter.update(waypoint=i + 1)
+                    if i in captures:
+                        self.step.point_ahead(i)  # the gimbal turns while the vehicle flies
                     self.move(resume_from or previous, rows[i], row=i)
                     resume_from = None
                 self.reached_row = i

@@ -136,6 +136,7 @@ class Session:
         self.stream = SetpointStream(self.link, self.clock, vehicle.setpoint_rate_hz,
                                      vehicle.setpoint_feed_forward)
         self.camera: CameraClient | None = None  # once connected
+        self.gimbal = None  # link.gimbal.GimbalClient, once pre-flight found the one needed
         self.flavour: Flavour | None = None
         self.camera_components: tuple[int, ...] = ()
         # the flight's state, as the actions and sequencers leave it

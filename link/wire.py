@@ -38,6 +38,8 @@ GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, what QGC and MAVSDK use as a GCS
 AUTOPILOT_COMPONENT_ID = 1
 CAMERA_COMPONENT_IDS = frozenset(range(100, 106))  # MAV_COMP_ID_CAMERA .. CAMERA6
+GIMBAL_COMPONENT_IDS = frozenset({_mav.MAV_COMP_ID_GIMBAL, *range(_mav.MAV_COMP_ID_GIMBAL2,
+                                                                   _mav.MAV_COMP_ID_GIMBAL6 + 1)})
 _READ_POLL_S = 0.05  # the reader thread wakes this often to notice close()
 _TLOG_FLUSH_S = 0.5
 
@@ -62,6 +64,9 @@ class Command(enum.IntEnum):
     IMAGE_START_CAPTURE = _mav.MAV_CMD_IMAGE_START_CAPTURE
     DO_DIGICAM_CONTROL = _mav.MAV_CMD_DO_DIGICAM_CONTROL
     MISSION_START = _mav.MAV_CMD_MISSION_START
+    DO_MOUNT_CONTROL = _mav.MAV_CMD_DO_MOUNT_CONTROL
+    DO_GIMBAL_MANAGER_PITCHYAW = _mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW
+    DO_GIMBAL_MANAGER_CONFIGURE = _mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE
 
 
 class Result(enum.Enum):
@@ -130,6 +135,8 @@ class Stream(enum.IntEnum):
     CAMERA_IMAGE_CAPTURED = _mav.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED
     CAMERA_CAPTURE_STATUS = _mav.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS
     MISSION_CURRENT = _mav.MAVLINK_MSG_ID_MISSION_CURRENT
+    GIMBAL_MANAGER_INFORMATION = _mav.MAVLINK_MSG_ID_GIMBAL_MANAGER_INFORMATION
+    GIMBAL_DEVICE_ATTITUDE_STATUS = _mav.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS
     # sent unasked by PX4's onboard link at up to 50 Hz, never read here (turned off)
     HIGHRES_IMU = _mav.MAVLINK_MSG_ID_HIGHRES_IMU
     ATTITUDE_QUATERNION = _mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
@@ -330,10 +337,31 @@ class MissionItemReached:
     seq: int
 
 
+@dataclass(frozen=True, slots=True)
+class GimbalInfo:
+    """GIMBAL_MANAGER_INFORMATION: a gimbal manager and the pitch range it reports (rad,
+    positive up, 0 horizontal)."""
+
+    component_id: int
+    gimbal_device_id: int
+    pitch_min_rad: float
+    pitch_max_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class GimbalAttitude:
+    """GIMBAL_DEVICE_ATTITUDE_STATUS: the gimbal's pitch (rad, positive up, from the
+    horizon) as its quaternion says."""
+
+    component_id: int
+    gimbal_device_id: int
+    pitch_rad: float
+
+
 Event = (Heartbeat | LocalPosition | Attitude | ClockSample | LandedState | Battery
          | PositionEstimate | StatusText | CommandAck | ImageCaptured | CaptureStatus
          | ParamValue | MissionRequest | MissionAck | MissionCount | MissionItemIn
-         | MissionCurrent | MissionItemReached)
+         | MissionCurrent | MissionItemReached | GimbalInfo | GimbalAttitude)
 
 
 @dataclass(slots=True)
@@ -439,6 +467,8 @@ def _decode(msg) -> list[Event]:
     """Turn one pymavlink message into the values link/ understands (maybe none)."""
     kind = msg.get_type()
     comp = msg.get_srcComponent()
+    if kind in _GIMBAL_MESSAGES:
+        return _decode_gimbal(msg, kind, comp)
     out: list[Event] = []
     boot_ms = getattr(msg, "time_boot_ms", None)
     if kind == "HEARTBEAT":
@@ -532,6 +562,66 @@ def _decode(msg) -> list[Event]:
     if boot_ms is not None and kind not in _NOT_CLOCK_SAMPLES:
         out.append(ClockSample(boot_ms / 1000.0))
     return out
+
+
+# ------------------------------------------------------------------ gimbal (issue 10)
+
+_GIMBAL_MESSAGES = frozenset({"GIMBAL_MANAGER_INFORMATION", "GIMBAL_DEVICE_ATTITUDE_STATUS"})
+"""Decoded by ``_decode_gimbal``, and never clock samples: a gimbal device of its own
+(MAV_COMP_ID_GIMBAL) stamps them with its own boot time, not the autopilot's."""
+GIMBAL_PITCH_LOCK = _mav.GIMBAL_MANAGER_FLAGS_PITCH_LOCK
+"""GIMBAL_MANAGER_FLAGS bit: the pitch is relative to the horizon, not to the vehicle."""
+
+
+def quaternion_pitch_rad(w: float, x: float, y: float, z: float) -> float:
+    """The pitch of a rotation (FRD body in NED, Hamilton ``w, x, y, z``) in the ZYX
+    (yaw, pitch, roll) Euler order MAVLink and both autopilots use: positive up.
+
+    Independent of the yaw, so a quaternion whose yaw is in the vehicle frame (ArduPilot,
+    GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME) or in the earth frame gives the same pitch.
+    """
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not math.isfinite(norm) or norm < 1e-9:
+        return math.nan
+    s = 2.0 * (w * y - z * x) / (norm * norm)
+    return math.asin(max(-1.0, min(1.0, s)))
+
+
+def _decode_gimbal(msg, kind: str, comp: int) -> list[Event]:
+    if kind == "GIMBAL_MANAGER_INFORMATION":
+        lo, hi = float(msg.pitch_min), float(msg.pitch_max)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            return []
+        return [GimbalInfo(comp, int(msg.gimbal_device_id), lo, hi)]
+    pitch = quaternion_pitch_rad(*(float(v) for v in msg.q))
+    if not math.isfinite(pitch):
+        return []  # NaN quaternion: the device does not know its attitude
+    return [GimbalAttitude(comp, int(getattr(msg, "gimbal_device_id", 0) or 0), pitch)]
+
+
+def gimbal_pitchyaw_params(pitch_rad: float, *, nan_unused: bool
+                           ) -> tuple[float, float, float, float, float, float, float]:
+    """MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: pitch (degrees on the wire) from the horizon,
+    yaw 0 in the vehicle frame (the camera looks where the vehicle does), rates unused,
+    all gimbals. ``nan_unused``: NaN in the unused rates as the spec says (PX4); ArduPilot
+    takes 0 there (its SITL traps NaN; an angle with both rates 0 is still an angle)."""
+    unused = math.nan if nan_unused else 0.0
+    return (math.degrees(pitch_rad), 0.0, unused, unused, float(GIMBAL_PITCH_LOCK), 0.0, 0.0)
+
+
+def gimbal_configure_params() -> tuple[float, float, float, float, float, float, float]:
+    """MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE: this client (our system and component ids,
+    given explicitly: -2 means the sender on ArduPilot but the autopilot itself on PX4)
+    takes primary control; secondary control unchanged; all gimbals."""
+    return (float(GCS_SYSTEM_ID), float(GCS_COMPONENT_ID), -1.0, -1.0, 0.0, 0.0, 0.0)
+
+
+def mount_control_params(pitch_rad: float
+                         ) -> tuple[float, float, float, float, float, float, float]:
+    """MAV_CMD_DO_MOUNT_CONTROL (the gimbal protocol v1 command both autopilots still
+    take): pitch in degrees, roll and yaw 0, mode MAV_MOUNT_MODE_MAVLINK_TARGETING."""
+    return (math.degrees(pitch_rad), 0.0, 0.0, 0.0, 0.0, 0.0,
+            float(_mav.MAV_MOUNT_MODE_MAVLINK_TARGETING))
 
 
 _ACCEL_IGNORE = (_mav.POSITION_TARGET_TYPEMASK_AX_IGNORE

@@ -264,6 +264,16 @@ class VehicleConfig:
                                    "clearance)", lo=0, lo_open=True, hi=50, default=0.45)
     estimate_hysteresis_s: float = num("a position-estimate change counts once it has "
                                        "lasted this long", lo=0, hi=30, default=1.0)
+    # gimbal pointing (issue 10; docs/flying.md, "Pointing the gimbal")
+    gimbal_pitch_tolerance_rad: float = num("a capture is taken once the gimbal's measured "
+                                            "pitch is within this of the planned one",
+                                            lo=0, lo_open=True, hi=math.radians(30),
+                                            yaml_key="gimbal_pitch_tolerance_deg",
+                                            default=math.radians(2.0))
+    gimbal_settle_timeout_s: float = num("wait this long at a capture for the gimbal to "
+                                         "reach the planned pitch (else the capture is "
+                                         "missing and gets a second chance)", lo=0,
+                                         lo_open=True, hi=60, default=5.0)
 
 
 # --------------------------------------------------------------------------- mission

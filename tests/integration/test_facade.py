@@ -1,6 +1,7 @@
 """The facade demo (scenes/facade.py, configs/facade.yaml): planned with a pitching
 camera, checked by check-mission on the tilted frustums, and refused by fly-mission
---dry-run before take-off (no gimbal control yet: a pitched path never flies level)."""
+--dry-run before take-off on a vehicle without a gimbal (a pitched path never flies
+level)."""
 
 from __future__ import annotations
 
@@ -15,10 +16,12 @@ import yaml
 
 from mission.config import load_mission_config
 from mission.path import read_path_csv
+from tests.integration.conftest import read_jsonl
 
 pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "facade.yaml"
+NO_GIMBAL: tuple[str, ...] = ()  # sim-vehicle without a gimbal (today: no gimbal at all)
 
 
 def _run(*args: str, timeout_s: float = 50) -> subprocess.CompletedProcess:
@@ -62,12 +65,15 @@ def test_facade_plan_check_and_dry_run(tmp_path: Path) -> None:
     # without the views each image answers for the samples it sees most centrally and
     # unoccluded: the railing, lamp post and cable hide nothing no other image sees
     assert check.returncode == 0, [f["message"] for f in findings if f["severity"] == "error"]
+    # a vehicle without a gimbal is refused before take-off (tests/integration/
+    # test_fly_gimbal.py flies pitched paths with one)
     fly = _run("link.cli", str(out / "path.csv"), "--config", str(CONFIG), "--dry-run",
-               "--log-dir", str(tmp_path / "log"), timeout_s=20)
+               "--log-dir", str(tmp_path / "log"), *NO_GIMBAL, timeout_s=30)
     assert fly.returncode == 1
-    lines = fly.stderr.strip().splitlines()
-    assert len(lines) == 1 and "cannot point a gimbal" in lines[0], fly.stderr
-    assert not (tmp_path / "log" / "sim_state.jsonl").exists()
+    lines = [ln for ln in fly.stderr.splitlines() if ln.startswith("fly-mission: error:")]
+    assert len(lines) == 1 and "reports no gimbal" in lines[0], fly.stderr
+    assert not [r for r in read_jsonl(tmp_path / "log" / "flight.jsonl")
+                if r["event"] in ("armed", "takeoff_done")]
 
 
 def test_facade_under_a_low_flight_ceiling_looks_up_at_the_gable(tmp_path: Path) -> None:

@@ -157,20 +157,3 @@ def test_long_outage_ends_in_the_vehicles_own_landing(tmp_path: Path):
     assert "failsafe has landed it" in done.stderr
     records = read_jsonl(log_dir / "flight.jsonl")
     assert records[-1]["event"] == "session_end" and records[-1]["outcome"] == "link_lost"
-
-
-def test_a_pitched_path_is_refused_before_take_off(tmp_path: Path):
-    """No gimbal control yet: a path that pitches the camera must not fly level."""
-    rows = SMALL_PATH.read_text().splitlines()
-    pitched = tmp_path / "pitched.csv"
-    body = [f"{line},{-0.3 if i == 2 else 0.0}" for i, line in enumerate(rows[1:], 1)]
-    pitched.write_text("\n".join([rows[0] + ",pitch", *body]) + "\n")
-    done, log_dir = _fly(tmp_path, "--dry-run", "--force", path=pitched, timeout_s=20)
-    assert done.returncode == 1
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1, done.stderr
-    assert "row 1: pitch -0.300 rad" in lines[0] and "cannot point a gimbal" in lines[0]
-    assert not (log_dir / "sim_state.jsonl").exists(), "no simulator was started"
-    level = tmp_path / "level.csv"
-    level.write_text("\n".join([rows[0] + ",pitch", *(f"{r},0" for r in rows[1:])]) + "\n")
-    assert read_path_csv(level).rows == read_path_csv(SMALL_PATH).rows
