@@ -75,6 +75,10 @@ def _flown_params(item: MissionItem) -> dict[int, float]:
         return {0: item.params[0], 3: item.params[3]}
     if command == Command.IMAGE_START_CAPTURE:
         return {2: item.params[2]}
+    if command == Command.DO_GIMBAL_MANAGER_PITCHYAW:
+        return {0: item.params[0], 4: item.params[4]}
+    if command == Command.DO_MOUNT_CONTROL:
+        return {0: item.params[0]}  # ArduPilot keeps pitch, roll, yaw (not the mode)
     return {}
 
 

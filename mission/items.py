@@ -18,6 +18,16 @@ The items are the ones each autopilot's mission engine executes (docs/flying.md,
   whole turn from the previous row takes: the vehicle stays at the pose while the yaw
   condition completes and the camera fires (on a short leg the turn outlasts the hold).
 
+A path that pitches the camera gets a gimbal item before every capture row's items:
+after the previous row's items, so both autopilots turn the gimbal while flying there
+(PX4 runs the DO items after a waypoint once it is done; ArduPilot as the next NAV item
+starts). PX4: ``DO_GIMBAL_MANAGER_PITCHYAW`` (pitch from the horizon, yaw 0 in the
+vehicle frame), after one ``DO_GIMBAL_MANAGER_CONFIGURE`` (-2, -2: the autopilot itself
+takes primary control; its gimbal manager obeys PITCHYAW only from the controller, and in
+a mission the navigator sends it). ArduPilot: ``DO_MOUNT_CONTROL`` (mode 2), which
+AP_Mission keeps as float degrees; it would keep PITCHYAW's pitch as whole degrees.
+Reading back, a gimbal item sets the pitch of the next camera item.
+
 Both end with ``NAV_LAND`` at the last row when the vehicle config says ``land``.
 Altitudes are relative to home (``GLOBAL_RELATIVE_ALT``), home being the take-off point
 (``mission.frames.Alignment.for_path``). The command and frame numbers are MAVLink's
@@ -50,6 +60,9 @@ class Command(IntEnum):
     NAV_TAKEOFF = 22
     CONDITION_YAW = 115
     DO_DIGICAM_CONTROL = 203
+    DO_MOUNT_CONTROL = 205
+    DO_GIMBAL_MANAGER_PITCHYAW = 1000
+    DO_GIMBAL_MANAGER_CONFIGURE = 1001
     IMAGE_START_CAPTURE = 2000
 
 
@@ -66,6 +79,10 @@ SAME_POSE_M = 1e-3
 NAV_COMMANDS = frozenset({Command.NAV_WAYPOINT, Command.NAV_TAKEOFF, Command.NAV_LAND,
                           Command.NAV_RETURN_TO_LAUNCH})
 CAMERA_COMMANDS = frozenset({Command.IMAGE_START_CAPTURE, Command.DO_DIGICAM_CONTROL})
+GIMBAL_COMMANDS = frozenset({Command.DO_GIMBAL_MANAGER_PITCHYAW, Command.DO_MOUNT_CONTROL,
+                             Command.DO_GIMBAL_MANAGER_CONFIGURE})
+GIMBAL_PITCH_LOCK = 8  # GIMBAL_MANAGER_FLAGS_PITCH_LOCK: pitch from the horizon
+MOUNT_MODE_MAVLINK_TARGETING = 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,6 +141,27 @@ def _camera_item(autopilot: str, image_index: int) -> MissionItem:
                        (0.0, 0.0, 0.0, 0.0, 1.0, float(image_index + 1), 0.0))
 
 
+def _gimbal_item(autopilot: str, pitch_rad: float) -> MissionItem:
+    if autopilot == "px4":
+        # param1 pitch (deg, up), param2 yaw 0 in the vehicle frame, rates 0 (an angle),
+        # param5 flags, param7 all gimbals.
+        return MissionItem(Command.DO_GIMBAL_MANAGER_PITCHYAW, Frame.MISSION,
+                           (math.degrees(pitch_rad), 0.0, 0.0, 0.0, float(GIMBAL_PITCH_LOCK),
+                            0.0, 0.0))
+    # ArduPilot keeps a mission's PITCHYAW pitch as an int8 of whole degrees
+    # (AP_Mission.h, gimbal_manager_pitchyaw_Command), DO_MOUNT_CONTROL's as a float.
+    return MissionItem(Command.DO_MOUNT_CONTROL, Frame.MISSION,
+                       (math.degrees(pitch_rad), 0.0, 0.0, 0.0, 0.0, 0.0,
+                        float(MOUNT_MODE_MAVLINK_TARGETING)))
+
+
+def _gimbal_control_item() -> MissionItem:
+    # PX4 obeys PITCHYAW only from the sender in primary control; in a mission the
+    # sender is the autopilot's navigator, and -2 is "the autopilot itself" there.
+    return MissionItem(Command.DO_GIMBAL_MANAGER_CONFIGURE, Frame.MISSION,
+                       (-2.0, -2.0, -1.0, -1.0, 0.0, 0.0, 0.0))
+
+
 def build_mission(path: MissionPath, vehicle: VehicleConfig, georef: Georef, autopilot: str,
                   fence_m: tuple[np.ndarray, np.ndarray] | None = None) -> MissionPlan:
     """The mission items that fly ``path`` (cloud frame) on ``autopilot``.
@@ -144,13 +182,23 @@ def build_mission(path: MissionPath, vehicle: VehicleConfig, georef: Georef, aut
     px4 = autopilot == "px4"
     first_yaw = _bearing_deg(georef, rows[0].yaw_rad)
     # param4 of a take-off is its yaw on PX4; ArduPilot Copter ignores it (files keep it).
-    items = [MissionItem(Command.NAV_TAKEOFF, Frame.GLOBAL_RELATIVE_ALT,
-                         (0.0, 0.0, 0.0, first_yaw, float(lla[0, 0]), float(lla[0, 1]),
-                          float(rel[0])))]
+    # a path that pitches the camera points the gimbal before every capture: turned
+    # while the vehicle flies there (the item runs when the previous row is done)
+    pointed = any(rows[i].pitch_rad != 0.0 for i in path.captures)
+    takeoff = MissionItem(Command.NAV_TAKEOFF, Frame.GLOBAL_RELATIVE_ALT,
+                          (0.0, 0.0, 0.0, first_yaw, float(lla[0, 0]), float(lla[0, 1]),
+                           float(rel[0])))
+    items = [takeoff]
+    if pointed and px4:
+        items.append(_gimbal_control_item())
+    if pointed and rows[0].capture:
+        items.append(_gimbal_item(autopilot, rows[0].pitch_rad))  # runs once the take-off is done
     images = 0
     for i, row in enumerate(rows):
         yaw = _bearing_deg(georef, row.yaw_rad)
         if i > 0:
+            if pointed and row.capture:
+                items.append(_gimbal_item(autopilot, row.pitch_rad))
             if not px4:
                 items.append(_yaw_item(yaw, rate_deg_s))
             items.append(_waypoint(lla[i], float(rel[i]), row.hold_s, radius,
@@ -188,7 +236,8 @@ _NAMES = {16: "NAV_WAYPOINT", 20: "NAV_RETURN_TO_LAUNCH", 21: "NAV_LAND", 22: "N
           115: "CONDITION_YAW", 203: "DO_DIGICAM_CONTROL", 2000: "IMAGE_START_CAPTURE",
           19: "NAV_LOITER_TIME", 177: "DO_JUMP", 178: "DO_CHANGE_SPEED", 195: "DO_SET_ROI_LOCATION",
           201: "DO_SET_ROI", 205: "DO_MOUNT_CONTROL", 206: "DO_SET_CAM_TRIGG_DIST",
-          214: "DO_SET_CAM_TRIGG_INTERVAL", 1000: "DO_GIMBAL_MANAGER_PITCHYAW"}
+          214: "DO_SET_CAM_TRIGG_INTERVAL", 1000: "DO_GIMBAL_MANAGER_PITCHYAW",
+          1001: "DO_GIMBAL_MANAGER_CONFIGURE"}
 
 
 def command_name(command: int) -> str:
@@ -199,6 +248,7 @@ def command_name(command: int) -> str:
 
 def _unsupported(source: str, where: str, why: str) -> InputError:
     supported = ", ".join(command_name(c) for c in sorted(NAV_COMMANDS | CAMERA_COMMANDS
+                                                           | GIMBAL_COMMANDS
                                                            | {Command.CONDITION_YAW}))
     return InputError(f"{source}: {where}: {why} (supported: {supported})")
 
@@ -214,6 +264,7 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
     rows: list[list] = []  # [xyz, yaw, hold, capture]
     home_alt = plan.home_lla[2]
     pending_yaw: float | None = None  # ArduPilot's CONDITION_YAW, for the next waypoint
+    pending_pitch = 0.0  # the gimbal item's pitch, for the next camera item
     after_camera = False  # ArduPilot: the waypoint after a camera item is the same pose
     for i, item in enumerate(plan.items):
         where = labels[i] if labels is not None else f"item {i + 1}"
@@ -242,7 +293,7 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
             hold = p[0] if command == Command.NAV_WAYPOINT and math.isfinite(p[0]) else 0.0
             if yaw is None:
                 yaw = rows[-1][1] if rows else 0.0
-            rows.append([xyz, yaw, hold, False])
+            rows.append([xyz, yaw, hold, False, 0.0])
         elif command == Command.CONDITION_YAW:
             if p[3] != 0:
                 raise _unsupported(source, where, "CONDITION_YAW relative to the current yaw")
@@ -256,13 +307,28 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
             if not rows:
                 raise InputError(f"{source}: {where}: a camera item before any waypoint")
             rows[-1][3] = True
+            rows[-1][4] = pending_pitch
             after_camera = True
             pending_yaw = None
+        elif command == Command.DO_GIMBAL_MANAGER_PITCHYAW:
+            if not math.isfinite(p[0]) or (int(p[4]) & GIMBAL_PITCH_LOCK) == 0:
+                raise _unsupported(source, where, "DO_GIMBAL_MANAGER_PITCHYAW without a pitch "
+                                   "from the horizon (param1, flag PITCH_LOCK)")
+            pending_pitch = math.radians(p[0])
+        elif command == Command.DO_MOUNT_CONTROL:
+            # mode 2, MAVLink targeting (ArduPilot stores no mode: it reads back as 0)
+            if p[6] not in (0, MOUNT_MODE_MAVLINK_TARGETING) or not math.isfinite(p[0]):
+                raise _unsupported(source, where, "DO_MOUNT_CONTROL not in mode 2 (MAVLink "
+                                   "targeting) with a pitch in param1")
+            pending_pitch = math.radians(p[0])
+        elif command == Command.DO_GIMBAL_MANAGER_CONFIGURE:
+            continue  # who controls the gimbal; the path does not say
         else:
             raise _unsupported(source, where, f"command {command_name(command)} is not "
                                "supported")
     if not rows:
         raise InputError(f"{source}: no waypoints")
     return MissionPath(tuple(PathRow(float(xyz[0]), float(xyz[1]), float(xyz[2]), float(yaw),
-                                     float(hold), bool(capture))
-                             for xyz, yaw, hold, capture in rows), source)
+                                     float(hold), bool(capture),
+                                     pitch_rad=float(pitch) if capture else 0.0)
+                             for xyz, yaw, hold, capture, pitch in rows), source)

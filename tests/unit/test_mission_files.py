@@ -254,3 +254,43 @@ def test_check_mission_refuses_an_unsupported_plan_with_exit_2() -> None:
                str(DEMO))
     assert run.returncode == 2 and run.stderr.count("\n") == 1
     assert "item 3 (doJumpId 3)" in run.stderr and "DO_CHANGE_SPEED" in run.stderr
+
+
+PITCHED_PATH = ROOT / "tests/integration/data/pitched_path.csv"
+
+
+def test_a_pitched_path_gets_the_gimbal_items_each_autopilot_executes(demo) -> None:
+    config, georef = demo
+    path = read_path_csv(PITCHED_PATH)  # captures at rows 1-4: -0.3, 0.2, -0.6, 0 rad
+    px4 = build_mission(path, config.vehicle, georef, "px4").items
+    # PX4: the navigator takes gimbal control once (-2: the autopilot itself), then a
+    # PITCHYAW before each capture row's waypoint (run once the previous row is done)
+    assert [int(i.command) for i in px4] == ([22, 1001] + [1000, 16, 2000] * 4 + [21])
+    assert px4[1].params[:4] == (-2.0, -2.0, -1.0, -1.0)
+    pitchyaw = [i for i in px4 if i.command == Command.DO_GIMBAL_MANAGER_PITCHYAW]
+    assert [p.params[0] for p in pitchyaw] == pytest.approx(
+        [math.degrees(v) for v in (-0.3, 0.2, -0.6, 0.0)])
+    assert all(p.params[4] == 8.0 and p.params[1] == 0.0 for p in pitchyaw)  # PITCH_LOCK
+    # ArduPilot: DO_MOUNT_CONTROL (float degrees; AP_Mission keeps a PITCHYAW's pitch as
+    # whole degrees) before the yaw and waypoint of each capture row
+    ap = build_mission(path, config.vehicle, georef, "ardupilot").items
+    assert [int(i.command) for i in ap] == [22] + [205, 115, 16, 115, 203, 16] * 4 + [21]
+    mounts = [i for i in ap if i.command == Command.DO_MOUNT_CONTROL]
+    assert mounts[0].params == pytest.approx((-17.188733853924695, 0, 0, 0, 0, 0, 2.0))
+    assert all(math.isfinite(v) for i in ap for v in i.params if i.command == 205)
+    # a level path gets none (it flies exactly as before)
+    level = build_mission(read_path_csv(SMALL_PATH), config.vehicle, georef, "px4").items
+    assert not [i for i in level if i.command in (1000, 1001, 205)]
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_the_exports_keep_the_pitch(tmp_path: Path, demo, autopilot: str) -> None:
+    config, georef = demo
+    path = read_path_csv(PITCHED_PATH)
+    for kind, name in (("plan", "m.plan"), ("waypoints", "m.waypoints")):
+        out = tmp_path / name
+        out.write_text(export_text(kind, path, config.vehicle, georef, autopilot, None))
+        back = read_mission_file(out, georef)
+        _same_path(path, back)
+        assert [r.pitch_rad for r in back.rows] == pytest.approx(
+            [r.pitch_rad for r in path.rows], abs=1e-6)
