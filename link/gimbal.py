@@ -69,7 +69,8 @@ class GimbalClient:
         self._reading: tuple[float, float] | None = None  # (vehicle s received, pitch rad)
         self._in_control = False
         self._use_mount_control = False
-        self._commanded: float | None = None
+        self._commanded: float | None = None  # the pitch last acked (None: resend it)
+        self._counted: float | None = None  # the pitch ``_commands`` counts sends of
         self._commands = 0
         self.commands_sent = 0
         link.listen(self._on_event)
@@ -145,8 +146,8 @@ class GimbalClient:
 
         Raises ``CommandDenied`` or ``LinkTimeout`` when the vehicle will not take it.
         """
-        if self._commanded != pitch_rad:
-            self._commands = 0
+        if self._counted != pitch_rad:
+            self._counted, self._commands = pitch_rad, 0
         if self._use_mount_control:
             self._send_mount_control(pitch_rad, poll)
             return

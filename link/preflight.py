@@ -10,6 +10,8 @@ pitches the camera needs a gimbal reaching every pitch (``link.gimbal_check``).
 
 from __future__ import annotations
 
+import math
+
 from link import camera_check, gimbal_check
 from link.actions import Actions
 from link.gimbal import GimbalClient
@@ -83,5 +85,5 @@ def check_gimbal(session: Session, path: MissionPath) -> None:
     if not verdict.ok:
         raise Abort(Outcome.REFUSED, verdict.message)
     s.gimbal = client
-    s.note(f"gimbal: pitch {limits[0]:.2f} .. {limits[1]:.2f} rad (component "
-           f"{info.component_id})")
+    s.note(f"gimbal: pitch {math.degrees(limits[0]):.0f} .. {math.degrees(limits[1]):.0f} "
+           f"deg (component {info.component_id}, device {info.gimbal_device_id})")

@@ -21,7 +21,7 @@ from tests.integration.conftest import read_jsonl
 pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "facade.yaml"
-NO_GIMBAL: tuple[str, ...] = ()  # sim-vehicle without a gimbal (today: no gimbal at all)
+NO_GIMBAL = ("--sim-arg=--no-gimbal",)  # sim-vehicle without a gimbal
 
 
 def _run(*args: str, timeout_s: float = 50) -> subprocess.CompletedProcess:

@@ -25,7 +25,7 @@ LEVEL = DATA / "small_path.csv"
 VEHICLE_YAML = ROOT / "configs" / "vehicle.yaml"
 SPEEDUP = 20
 PITCH_TOLERANCE_RAD = math.radians(2.0)  # vehicle.yaml's gimbal_pitch_tolerance_deg
-NO_GIMBAL: tuple[str, ...] = ()  # sim-vehicle without a gimbal (today: no gimbal at all)
+NO_GIMBAL = ("--sim-arg=--no-gimbal",)  # sim-vehicle without a gimbal
 
 
 def _fly(tmp_path: Path, path: Path, *args: str, timeout_s: float = 60
@@ -62,3 +62,57 @@ def test_a_pitched_path_without_a_gimbal_is_refused_before_take_off(
     level = read_path_csv(LEVEL)
     assert [r.position_m for r in level.rows] == [r.position_m for r in
                                                   read_path_csv(PITCHED).rows]
+
+
+def _sim_shots(log_dir: Path) -> list[dict]:
+    """The simulator's own record of each photograph taken (true gimbal pitch)."""
+    return [r for r in read_jsonl(log_dir / "sim_state.jsonl")
+            if r["kind"] == "capture" and r["result"] == 1]
+
+
+@pytest.mark.parametrize(("autopilot", "output"), [("px4", "mavlink"), ("px4", "aux"),
+                                                   ("ardupilot", None)])
+def test_a_pitched_path_is_flown_with_every_pitch_confirmed(tmp_path: Path, autopilot: str,
+                                                            output: str | None) -> None:
+    """Every capture pointed, settled and confirmed; the simulator's true pitch at each
+    photograph within the tolerance; the log and the summary carry the pitch."""
+    device = () if output is None else (f"--sim-arg=--px4-gimbal={output}",)
+    done, log_dir = _fly(tmp_path, PITCHED, "--autopilot", autopilot, *device)
+    assert done.returncode == 0, done.stderr
+    path = read_path_csv(PITCHED)
+    records = read_jsonl(log_dir / "flight.jsonl")
+    captures = [r for r in records if r["event"] == "capture"]
+    assert [c["row"] for c in captures] == list(path.captures)
+    for c in captures:
+        planned = path.rows[c["row"]].pitch_rad
+        assert c["pitch_commanded_rad"] == pytest.approx(planned)
+        assert abs(c["pitch_measured_rad"] - planned) <= PITCH_TOLERANCE_RAD
+        assert c["gimbal_commands"] == 1, "pointed once, while flying to the row"
+    shots = _sim_shots(log_dir)
+    assert len(shots) == len(path.captures), "one image per capture"
+    for row_index, shot in zip(path.captures, shots, strict=True):
+        assert abs(shot["gimbal_pitch_rad"] - path.rows[row_index].pitch_rad) <= \
+            PITCH_TOLERANCE_RAD, f"row {row_index}: true pitch {shot['gimbal_pitch_rad']}"
+    assert "worst pitch error" in done.stderr
+
+
+def test_a_stalling_gimbal_is_retried_by_the_second_chance(tmp_path: Path) -> None:
+    """--gimbal-fail: a stalled gimbal never triggers the camera; the capture is missing
+    with its own reason and the second-chance pass takes it at the planned pitch."""
+    done, log_dir = _fly(tmp_path, PITCHED, "--seed", "2", "--sim-arg=--gimbal-fail=0.5")
+    path = read_path_csv(PITCHED)
+    records = read_jsonl(log_dir / "flight.jsonl")
+    misses = [r for r in records if r["event"] == "capture_missing"]
+    assert misses and all(m["kind"] == "gimbal_not_settled" for m in misses), misses
+    assert "not within 2.0 deg of the planned pitch" in misses[0]["reason"]
+    assert [r for r in records if r["event"] == "revisit"], "a second chance was flown"
+    for shot in _sim_shots(log_dir):  # the camera never fired at a wrong pitch
+        assert any(abs(shot["gimbal_pitch_rad"] - path.rows[i].pitch_rad)
+                   <= PITCH_TOLERANCE_RAD for i in path.captures), shot
+    end = records[-1]
+    captured = {r["row"] for r in records if r["event"] == "capture"}
+    if done.returncode == 0:
+        assert captured == set(path.captures)
+    else:  # what the second chance could not take is reported, by row
+        assert end["outcome"] == "incomplete" and set(end["missing"]) == \
+            set(path.captures) - captured
