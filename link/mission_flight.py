@@ -4,7 +4,8 @@ The session (connect, pre-flight, camera check, logs, Ctrl-C, safe stop) is ``Fl
 this sequencer replaces take-off, rows and landing:
 
 1. Build the mission items of the vehicle's flavour (``mission.items``: NAV_WAYPOINT
-   with hold and yaw, CONDITION_YAW on ArduPilot, the camera item each one runs) from
+   with hold and yaw, CONDITION_YAW on ArduPilot, the gimbal and camera items each one
+   runs) from
    the mission file's georeference, upload them and download them back to compare
    (``link.mission_transfer``). A refusal (MISSION_ACK error) or a mismatch clears the
    vehicle's mission and ends the session REFUSED (exit 1).
@@ -239,16 +240,24 @@ class MissionModeFlight(Flight):
             actual = None  # asked for again later: where the vehicle is now says nothing
         time_s = self.clock.now_s()
         self._logged.add(k)
+        gimbal = self.session.gimbal  # the mission's gimbal items point it; this reads it
+        commanded = None if gimbal is None else row.pitch_rad
+        measured = None if gimbal is None or how != "live" else gimbal.measured_rad()
         self._captures.append(CaptureRecord(index=k, row=row_index, planned=planned,
                                             actual=actual, position_error_m=pos_err,
                                             yaw_error_rad=yaw_err, time_s=time_s,
-                                            image_index=image.index, attempts=1))
+                                            image_index=image.index, attempts=1,
+                                            pitch_commanded_rad=commanded,
+                                            pitch_measured_rad=measured))
+        pitch = {} if commanded is None else {
+            "pitch_commanded_rad": round(commanded, 5),
+            "pitch_measured_rad": None if measured is None else round(measured, 5)}
         self.log.event("capture", index=k, row=row_index, image_index=image.index,
                        planned=pose_dict(planned), actual=pose_dict(actual),
                        position_error_m=None if pos_err is None else round(pos_err, 4),
                        yaw_error_rad=None if yaw_err is None else round(yaw_err, 5),
                        time_s=round(time_s, 3), confirmation=image.source, attempts=1,
-                       mode="mission", recovered=how != "live")
+                       mode="mission", recovered=how != "live", **pitch)
 
     # ------------------------------------------------------------------ link loss
 

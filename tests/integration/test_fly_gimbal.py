@@ -116,3 +116,29 @@ def test_a_stalling_gimbal_is_retried_by_the_second_chance(tmp_path: Path) -> No
     else:  # what the second chance could not take is reported, by row
         assert end["outcome"] == "incomplete" and set(end["missing"]) == \
             set(path.captures) - captured
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_mission_mode_carries_the_pitch_in_gimbal_items(tmp_path: Path,
+                                                        autopilot: str) -> None:
+    """--mode mission: the vehicle itself runs the gimbal items before each capture row
+    (PX4 DO_GIMBAL_MANAGER_PITCHYAW, ArduPilot DO_MOUNT_CONTROL); the simulator's true
+    pitch at every photograph is the planned one, and the log records both."""
+    log_dir = tmp_path / "log"
+    cmd = [sys.executable, "-m", "link.cli", str(PITCHED), "--mode", "mission", "--config",
+           str(ROOT / "configs" / "demo.yaml"), "--log-dir", str(log_dir), "--dry-run",
+           "--speedup", str(SPEEDUP), "--autopilot", autopilot]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    path = read_path_csv(PITCHED)
+    shots = _sim_shots(log_dir)
+    assert len(shots) == len(path.captures)
+    for row_index, shot in zip(path.captures, shots, strict=True):
+        assert abs(shot["gimbal_pitch_rad"] - path.rows[row_index].pitch_rad) <= \
+            PITCH_TOLERANCE_RAD, f"row {row_index}: true pitch {shot['gimbal_pitch_rad']}"
+    captures = [r for r in read_jsonl(log_dir / "flight.jsonl") if r["event"] == "capture"]
+    assert sorted(c["row"] for c in captures) == list(path.captures)
+    for c in captures:
+        planned = path.rows[c["row"]].pitch_rad
+        assert c["pitch_commanded_rad"] == pytest.approx(planned)
+        assert abs(c["pitch_measured_rad"] - planned) <= PITCH_TOLERANCE_RAD
