@@ -58,6 +58,7 @@ class MissionModeFlight(Flight):
         self._lock = threading.Lock()
         self._images: list[wire.ImageCaptured] = []  # confirmations not yet logged
         self._seen: set[tuple[str, int]] = set()
+        self._pitch_at: dict[tuple[str, int], float | None] = {}  # gimbal pitch per image
         self._reached: list[int] = []
         self._current: int | None = None
         # the furthest item the vehicle has been at since MISSION_START (ArduPilot goes
@@ -80,6 +81,11 @@ class MissionModeFlight(Flight):
                 if key not in self._seen:
                     self._seen.add(key)
                     self._images.append(event)
+                    gimbal = self.session.gimbal
+                    # the gimbal's last report before the confirmation, on the reader
+                    # thread: by the time the capture is logged, the vehicle may have run
+                    # the next row's gimbal item (ArduPilot SITL at 10x: 0.1 s later)
+                    self._pitch_at[key] = None if gimbal is None else gimbal.measured_rad()
             elif isinstance(event, wire.MissionCurrent):
                 self._current = event.seq
                 if self.session.flight_start_s is not None:
@@ -242,7 +248,8 @@ class MissionModeFlight(Flight):
         self._logged.add(k)
         gimbal = self.session.gimbal  # the mission's gimbal items point it; this reads it
         commanded = None if gimbal is None else row.pitch_rad
-        measured = None if gimbal is None or how != "live" else gimbal.measured_rad()
+        measured = (None if gimbal is None or how != "live"
+                    else self._pitch_at.get((image.source, image.index)))
         self._captures.append(CaptureRecord(index=k, row=row_index, planned=planned,
                                             actual=actual, position_error_m=pos_err,
                                             yaw_error_rad=yaw_err, time_s=time_s,

@@ -18,8 +18,12 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
+import yaml
 
+from mission.config import Georeference, load_mission_config
+from mission.georef import Georef
 from tests.integration.faults_support import flight_records, logged_captures
 from tests.integration.sitl import (
     Sitl,
@@ -42,6 +46,9 @@ VEHICLE_YAML = ROOT / "configs" / "vehicle.yaml"
 SLOTS = {"ardupilot": 1, "px4": 3}  # the slots test_sitl_flight.py uses without a camera
 PITCH_TOLERANCE_RAD = math.radians(2.0)  # vehicle.yaml's gimbal_pitch_tolerance_deg
 PX4_GIMBAL = ["--param", "MNT_MODE_IN=4", "--param", "MNT_MODE_OUT=0"]
+PLANNED = {1: -0.3, 2: 0.2, 3: -0.6, 4: -1.2, 5: 0.3, 6: 0.0}  # the path's pitch by row
+DEMO = ROOT / "configs" / "demo.yaml"
+SITL_HOME = {"ardupilot": (43.675655, 4.631443, 24.0)}  # arducopter-sitl's --home
 
 
 def _reboot(sitl: Sitl) -> None:
@@ -101,7 +108,7 @@ def test_a_pitched_path_is_flown_with_every_pitch_confirmed(gimbal_sitl: Sitl,
     assert check["ok"] and check["pitch_min_rad"] <= -1.2 and check["pitch_max_rad"] >= 0.3
     captures = sorted(logged_captures(records), key=lambda c: c["row"])
     assert [c["row"] for c in captures] == [1, 2, 3, 4, 5, 6]
-    planned = {1: -0.3, 2: 0.2, 3: -0.6, 4: -1.2, 5: 0.3, 6: 0.0}
+    planned = PLANNED
     reports = _gimbal_reports(log_dir / "flight.tlog")
     assert reports, "the autopilot reported the gimbal's attitude"
     for c in captures:
@@ -119,3 +126,63 @@ def test_a_pitched_path_is_flown_with_every_pitch_confirmed(gimbal_sitl: Sitl,
               f"{c['gimbal_waited_s']:.2f} s, {c['gimbal_commands']} command(s)")
     print(f"{gimbal_sitl.autopilot}: worst pitch error {math.degrees(max(errors)):.3f} deg, "
           f"settle waits {min(waits):.2f}-{max(waits):.2f} s, flight {wall_s:.0f} s wall")
+
+
+def _mission_file(tmp_path: Path, home: tuple[float, float, float]) -> Path:
+    """demo.yaml with absolute paths and its georef moved to the SITL's home (the path's
+    first row, (12, 9.5, 1.5), is above the take-off point as on the demo)."""
+    config = load_mission_config(DEMO)
+    at_home = Georef.from_config(Georeference(
+        origin_lat_deg=home[0], origin_lon_deg=home[1], origin_alt_m=home[2],
+        x_bearing_rad=math.pi / 2), "sitl home")
+    takeoff = np.array([12.0, 9.5, 1.5 - config.vehicle.takeoff_height_m])
+    lat, lon, _ = at_home.to_wgs84(-takeoff[None])[0]
+    data = yaml.safe_load(DEMO.read_text())
+    for key in ("camera", "planner", "vehicle"):
+        data[key] = str(DEMO.parent / data[key])
+    data["cloud"]["path"] = str((DEMO.parent / data["cloud"]["path"]).resolve())
+    data["georef"] = {"origin_lat_deg": float(lat), "origin_lon_deg": float(lon),
+                      "origin_alt_m": home[2], "x_bearing_deg": 90.0}
+    out = tmp_path / "mission.yaml"
+    out.write_text(yaml.safe_dump(data))
+    return out
+
+
+def test_mission_mode_points_the_gimbal_with_the_vehicles_own_items(gimbal_sitl: Sitl,
+                                                                  tmp_path: Path) -> None:
+    """ArduPilot runs the uploaded DO_MOUNT_CONTROL items itself (AP_Mission), one before
+    each capture row: every photograph at the planned pitch by the SITL's own reports."""
+    if gimbal_sitl.autopilot not in SITL_HOME:
+        pytest.skip("mission mode is flown on the real ArduPilot only (PX4 SIH in mission "
+                    "mode is not tried in this project: docs/flying.md)")
+    log_dir = tmp_path / "log"
+    mission = _mission_file(tmp_path, SITL_HOME[gimbal_sitl.autopilot])
+    done = subprocess.run([sys.executable, "-m", "link.cli", str(PATH), "--mode", "mission",
+                           "--config", str(mission), "--log-dir", str(log_dir), "--link",
+                           gimbal_sitl.link], cwd=ROOT, capture_output=True, text=True,
+                          timeout=250)
+    assert done.returncode == 0, done.stderr[-2000:]
+    captures = sorted(logged_captures(flight_records(log_dir)), key=lambda c: c["row"])
+    assert [c["row"] for c in captures] == [1, 2, 3, 4, 5, 6]
+    # the SITL's own last gimbal report before each of its CAMERA_FEEDBACKs, in the
+    # order the .tlog received them
+    at_shot, last, timeline = [], None, []
+    for m in read_tlog(log_dir / "flight.tlog"):
+        kind = m.get_type()
+        if kind == "GIMBAL_DEVICE_ATTITUDE_STATUS" and m.get_srcSystem() != 255:
+            w, x, y, z = m.q
+            last = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+            timeline.append((m.time_boot_ms, round(math.degrees(last), 1)))
+        elif kind == "CAMERA_FEEDBACK":
+            at_shot.append(last)
+            timeline.append(("shot", m.img_idx))
+        elif kind == "STATUSTEXT" and "Mission" in m.text:
+            timeline.append(m.text)
+    assert len(at_shot) == 6, timeline[-80:]
+    for c in captures:  # the client logged the last report before each confirmation
+        assert abs(c["pitch_measured_rad"] - PLANNED[c["row"]]) <= PITCH_TOLERANCE_RAD, c
+    for row, pitch in zip(sorted(PLANNED), at_shot, strict=True):
+        assert pitch is not None and abs(pitch - PLANNED[row]) <= PITCH_TOLERANCE_RAD, (
+            f"row {row}: the SITL reported {pitch} before its photo: {timeline[-150:]}")
+        print(f"mission row {row}: planned {math.degrees(PLANNED[row]):.1f} deg, reported "
+              f"{math.degrees(pitch):.2f} deg before the shot")
