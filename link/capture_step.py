@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 from link.camera import Confirmation
 from link.capture_policy import CapturePolicy, Chooser, Sample, Verdict, capture_tolerance_m
-from link.commands import CommandDenied, LinkTimeout
 from link.gimbal import Pointing
 from link.results import CaptureRecord, MissingCapture, MissReason, Outcome
 from link.session import Abort, Session, ned_distance_m
@@ -218,14 +217,8 @@ class CaptureStep:
         """Command the gimbal to the capture row's pitch now, while the vehicle flies
         there (no wait: ``settle_gimbal`` confirms it at the row)."""
         gimbal = self.session.gimbal
-        if gimbal is None:
-            return
-        pitch = self.path.rows[row_index].pitch_rad
-        try:
-            gimbal.point(pitch, poll=self.session.poll)
-        except (CommandDenied, LinkTimeout) as error:
-            self.session.log.event("gimbal_refused", row=row_index, reason=str(error),
-                                   time_s=self.session.clock.now_s())
+        if gimbal is not None:
+            gimbal.point_nowait(self.path.rows[row_index].pitch_rad)
 
     def settle_gimbal(self, row: PathRow) -> Pointing | None:
         """Wait for the gimbal to report the row's pitch (None: no gimbal in use)."""

@@ -182,6 +182,26 @@ class GimbalClient:
         self._commander.send(command, values, poll=poll)
         self._commanded = pitch_rad
 
+    def point_nowait(self, pitch_rad: float) -> None:
+        """Send the pitch command without waiting for its ack (pointing ahead, while the
+        sequencer starts the next segment: a blocking send held the setpoint for a
+        resend's timeout whenever an ack was late). ``settle`` confirms it by the
+        reports and resends with an ack wait when they do not come."""
+        if self._commanded == pitch_rad:
+            return  # already on its way there (pre-flight points at the first capture)
+        if self._counted != pitch_rad:
+            self._counted, self._commands = pitch_rad, 0
+        if self._use_mount_control:
+            command, values = wire.Command.DO_MOUNT_CONTROL, wire.mount_control_params(pitch_rad)
+        else:
+            command = wire.Command.DO_GIMBAL_MANAGER_PITCHYAW
+            values = wire.gimbal_pitchyaw_params(pitch_rad,
+                                                 nan_unused=self.autopilot == "px4")
+        self._commands += 1
+        self.commands_sent += 1
+        self._link.send_command(wire.AUTOPILOT_COMPONENT_ID, command, values)
+        self._commanded = pitch_rad
+
     @property
     def command(self) -> str:
         """The pointing command in use, by name (for the log)."""

@@ -14,6 +14,7 @@ import math
 
 from link import camera_check, gimbal_check
 from link.actions import Actions
+from link.commands import CommandDenied, LinkTimeout
 from link.gimbal import GimbalClient
 from link.results import Outcome
 from link.session import Abort, Session
@@ -84,6 +85,11 @@ def check_gimbal(session: Session, path: MissionPath) -> None:
                 else round(limits[1], 5))
     if not verdict.ok:
         raise Abort(Outcome.REFUSED, verdict.message)
+    first = path.rows[path.captures[0]].pitch_rad
+    try:  # take control and point at the first capture while still on the ground
+        client.point(first, poll=s.poll)
+    except (CommandDenied, LinkTimeout) as error:
+        raise Abort(Outcome.REFUSED, f"the gimbal would not take a pitch: {error}") from None
     s.gimbal = client
     s.note(f"gimbal: pitch {math.degrees(limits[0]):.0f} .. {math.degrees(limits[1]):.0f} "
            f"deg (component {info.component_id}, device {info.gimbal_device_id})")
