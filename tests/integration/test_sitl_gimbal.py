@@ -18,12 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
-import yaml
 
-from mission.config import Georeference, load_mission_config
-from mission.georef import Georef
 from tests.integration.faults_support import flight_records, logged_captures
 from tests.integration.sitl import (
     Sitl,
@@ -33,6 +29,7 @@ from tests.integration.sitl import (
     skip_without_sitl,
     wait_ready,
 )
+from tests.integration.test_sitl_mission_mode import _mission_file
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
@@ -47,8 +44,6 @@ SLOTS = {"ardupilot": 1, "px4": 3}  # the slots test_sitl_flight.py uses without
 PITCH_TOLERANCE_RAD = math.radians(2.0)  # vehicle.yaml's gimbal_pitch_tolerance_deg
 PX4_GIMBAL = ["--param", "MNT_MODE_IN=4", "--param", "MNT_MODE_OUT=0"]
 PLANNED = {1: -0.3, 2: 0.2, 3: -0.6, 4: -1.2, 5: 0.3, 6: 0.0}  # the path's pitch by row
-DEMO = ROOT / "configs" / "demo.yaml"
-SITL_HOME = {"ardupilot": (43.675655, 4.631443, 24.0)}  # arducopter-sitl's --home
 
 
 def _reboot(sitl: Sitl) -> None:
@@ -128,35 +123,16 @@ def test_a_pitched_path_is_flown_with_every_pitch_confirmed(gimbal_sitl: Sitl,
           f"settle waits {min(waits):.2f}-{max(waits):.2f} s, flight {wall_s:.0f} s wall")
 
 
-def _mission_file(tmp_path: Path, home: tuple[float, float, float]) -> Path:
-    """demo.yaml with absolute paths and its georef moved to the SITL's home (the path's
-    first row, (12, 9.5, 1.5), is above the take-off point as on the demo)."""
-    config = load_mission_config(DEMO)
-    at_home = Georef.from_config(Georeference(
-        origin_lat_deg=home[0], origin_lon_deg=home[1], origin_alt_m=home[2],
-        x_bearing_rad=math.pi / 2), "sitl home")
-    takeoff = np.array([12.0, 9.5, 1.5 - config.vehicle.takeoff_height_m])
-    lat, lon, _ = at_home.to_wgs84(-takeoff[None])[0]
-    data = yaml.safe_load(DEMO.read_text())
-    for key in ("camera", "planner", "vehicle"):
-        data[key] = str(DEMO.parent / data[key])
-    data["cloud"]["path"] = str((DEMO.parent / data["cloud"]["path"]).resolve())
-    data["georef"] = {"origin_lat_deg": float(lat), "origin_lon_deg": float(lon),
-                      "origin_alt_m": home[2], "x_bearing_deg": 90.0}
-    out = tmp_path / "mission.yaml"
-    out.write_text(yaml.safe_dump(data))
-    return out
-
-
 def test_mission_mode_points_the_gimbal_with_the_vehicles_own_items(gimbal_sitl: Sitl,
                                                                   tmp_path: Path) -> None:
     """ArduPilot runs the uploaded DO_MOUNT_CONTROL items itself (AP_Mission), one before
     each capture row: every photograph at the planned pitch by the SITL's own reports."""
-    if gimbal_sitl.autopilot not in SITL_HOME:
+    if gimbal_sitl.autopilot != "ardupilot":
         pytest.skip("mission mode is flown on the real ArduPilot only (PX4 SIH in mission "
                     "mode is not tried in this project: docs/flying.md)")
     log_dir = tmp_path / "log"
-    mission = _mission_file(tmp_path, SITL_HOME[gimbal_sitl.autopilot])
+    # demo.yaml with its georef at the SITL's home (the path starts at the demo's start)
+    mission = _mission_file(tmp_path)
     done = subprocess.run([sys.executable, "-m", "link.cli", str(PATH), "--mode", "mission",
                            "--config", str(mission), "--log-dir", str(log_dir), "--link",
                            gimbal_sitl.link], cwd=ROOT, capture_output=True, text=True,
