@@ -54,6 +54,7 @@ examples:
   fly-mission out/plan/path.csv --link udpin:0.0.0.0:14540 --config configs/vehicle.yaml
   fly-mission out/plan/path.csv --link udpin:0.0.0.0:14540 --resume out/flight
   fly-mission out/plan/path.csv --mode mission --config configs/demo.yaml --dry-run
+  fly-mission out/plan/path.csv --mode mission --config configs/demo.yaml --resume out/flight
 """
 
 
@@ -295,9 +296,11 @@ def _main(argv: Sequence[str] | None) -> int:
     key = _read_key(args.signing_key) if args.signing_key is not None else None
     log_dir = args.log_dir
     done: frozenset[int] = frozenset()
+    records: list[dict] = []
     if args.resume is not None:
         log_dir = args.resume
-        done = frozenset(done_capture_rows(read_records(args.resume), path_digest(path)))
+        records = read_records(args.resume)
+        done = frozenset(done_capture_rows(records, path_digest(path)))
         left = [r for r in path.captures if r not in done]
         console.print(f"resuming: {len(done)} captures done, {len(left)} to fly")
         if not left:
@@ -305,9 +308,6 @@ def _main(argv: Sequence[str] | None) -> int:
             return EXIT_OK
     georef = None
     if args.mode == "mission":
-        if args.resume is not None:
-            raise InputError("--resume is for offboard mode (a mission is resumed by the "
-                             "vehicle itself)")
         georef = _mission_georef(args.config)
     try:
         _refuse_pitch(path)
@@ -332,7 +332,9 @@ def _main(argv: Sequence[str] | None) -> int:
         with LiveProgress(console) as progress:
             if georef is not None:
                 from link.mission_flight import MissionModeFlight
-                flight = MissionModeFlight(path, vehicle, options, georef, progress)
+                from link.mission_resume import earlier_captures
+                resume = earlier_captures(records) if args.resume is not None else None
+                flight = MissionModeFlight(path, vehicle, options, georef, progress, resume)
             else:
                 flight = Flight(path, vehicle, options, progress)
             result = flight.run()

@@ -154,7 +154,7 @@ class Flight:
         try:
             try:
                 session.connect()
-                preflight(session, self.actions, self.path)
+                self._preflight()
                 self._take_off()
                 self._fly_rows()
                 self._finish()
@@ -209,6 +209,10 @@ class Flight:
         return result
 
     # ================================================================== the hooks
+
+    def _preflight(self) -> None:
+        """The pre-flight checks (``MissionModeFlight`` on ``--resume``: pick up first)."""
+        preflight(self.session, self.actions, self.path)
 
     def _take_off(self) -> None:
         """Leave the ground and reach the first row (``MissionModeFlight``: upload, start)."""

@@ -20,6 +20,13 @@ this sequencer replaces take-off, rows and landing:
    as unconfirmed.
 5. The mission ends with NAV_LAND (``end_action: land``; the vehicle disarms) or with
    its last item reached (``hover``).
+
+With ``--resume`` (``link.mission_resume``) steps 1-3 become: download the vehicle's
+mission and compare it with the path's (another mission is refused), read
+MISSION_CURRENT, recognise the images taken while no client listened (by the camera's
+image count and indices), then follow the vehicle if it is flying its mission, or, if
+it has landed before the end, run the pre-flight checks and start the mission again at
+the first item not done (MISSION_SET_CURRENT).
 """
 
 from __future__ import annotations
@@ -27,12 +34,14 @@ from __future__ import annotations
 import math
 import threading
 
-from link import wire
-from link.actions import MODE_CONFIRM_S
+from link import autopilots, wire
+from link.actions import MODE_CONFIRM_S, TAKEOFF_MARGIN_S
 from link.capture_step import pose_dict, row_pose
 from link.commands import CommandDenied, LinkTimeout, params
 from link.flight import Flight
-from link.mission_transfer import MissionRejected, MissionTransfer, vehicle_items
+from link.mission_resume import EarlierCaptures, restart_item
+from link.mission_transfer import MissionRejected, MissionTransfer, differences, vehicle_items
+from link.preflight import preflight
 from link.results import CaptureRecord, FlightOptions, MissingCapture, MissReason, Outcome
 from link.session import Abort, LinkLost, Reporter
 from mission.config import VehicleConfig
@@ -51,9 +60,13 @@ class MissionModeFlight(Flight):
     """One session of flying ``path`` as an uploaded mission (see the module docstring)."""
 
     def __init__(self, path: MissionPath, vehicle: VehicleConfig, options: FlightOptions,
-                 georef: Georef, reporter: Reporter | None = None) -> None:
+                 georef: Georef, reporter: Reporter | None = None,
+                 resume: EarlierCaptures | None = None) -> None:
         super().__init__(path, vehicle, options, reporter)
         self.georef = georef
+        self.resume = resume
+        self._items: list = []
+        self._picked_up: str | None = None  # --resume: "flying", "finished" or "restart"
         self._lock = threading.Lock()
         self._images: list[wire.ImageCaptured] = []  # confirmations not yet logged
         self._seen: set[tuple[str, int]] = set()
@@ -69,6 +82,9 @@ class MissionModeFlight(Flight):
         self._land_seq: int | None = None
         self._first_image: int | None = None
         self._image_base: int | None = None  # img_idx of capture 0 (ArduPilot)
+        if resume is not None:
+            self._logged |= resume.logged
+            self._image_base = resume.image_base
 
     # ------------------------------------------------------------------ events
 
@@ -88,7 +104,8 @@ class MissionModeFlight(Flight):
 
     # ------------------------------------------------------------------ take-off
 
-    def _take_off(self) -> None:
+    def _prepare(self) -> list:
+        """Listen, and build the vehicle's items and the indices the flight follows."""
         v, flavour = self.vehicle, self.session.flavour
         self.link.listen(self._on_event)
         plan = build_mission(self.path, v, self.georef, flavour.name)
@@ -99,6 +116,16 @@ class MissionModeFlight(Flight):
         self._last_seq = len(items) - 1
         lands = [i for i, it in enumerate(items) if it.command == Command.NAV_LAND]
         self._land_seq = lands[-1] if lands else None
+        self._items = items
+        return items
+
+    def _take_off(self) -> None:
+        if self.resume is not None:
+            if self._picked_up == "restart":
+                self._restart()
+            return
+        v, flavour = self.vehicle, self.session.flavour
+        items = self._prepare()
         if flavour.name == "ardupilot":
             self._set_params({"FS_OPTIONS": (None, True),
                               "WPNAV_RADIUS": (v.settle_position_m * 100.0, False)})
@@ -113,19 +140,130 @@ class MissionModeFlight(Flight):
         self.log.event("mission_uploaded", items=len(items), resends=transfer.resends,
                        camera_items=self._camera_seqs, time_s=self.clock.now_s())
         self._first_image = self.camera.discover()
+        self._stream_progress()
+        self.actions.set_mode(flavour.control_mode if flavour.name == "ardupilot"
+                                else flavour.hold_mode)
+        self._start()
+
+    def _stream_progress(self) -> None:
         try:  # progress at 1 Hz, also after an outage (ArduPilot streams only what is asked)
             self.commander.send(wire.Command.SET_MESSAGE_INTERVAL,
                                 params(int(wire.Stream.MISSION_CURRENT), 1e6))
         except (CommandDenied, LinkTimeout) as error:
             self.log.event("stream_refused", stream="MISSION_CURRENT", reason=str(error))
-        self.actions.set_mode(flavour.control_mode if flavour.name == "ardupilot"
-                                else flavour.hold_mode)
-        self.actions.arm()
+
+    def _start(self, armed: bool = False) -> None:
+        """Arm (unless ``armed``) and send MISSION_START."""
+        if not armed:
+            self.actions.arm()
         self.session.airborne = True
         self.session.flight_start_s = self.clock.now_s()
         self.commander.send(wire.Command.MISSION_START, params(0, 0))
-        self.log.event("mission_started", time_s=self.clock.now_s())
+        self.log.event("mission_started", time_s=self.clock.now_s(),
+                       image_base=self._first_image)
         self.session.check_battery = True
+
+    # ------------------------------------------------------------------ --resume
+
+    def _preflight(self) -> None:
+        if self.resume is None:
+            super()._preflight()
+            return
+        self._pick_up()
+        if self._picked_up == "restart":
+            preflight(self.session, self.actions, self.path)  # the usual checks
+
+    def _pick_up(self) -> None:
+        """--resume: the vehicle's mission must be this path's; see where it stands."""
+        s, flavour = self.session, self.session.flavour
+        items = self._prepare()
+        s.reporter.update(phase="download")
+        transfer = MissionTransfer(self.link, self.clock, self.vehicle.command_timeout_s,
+                                   self.vehicle.command_retries, flavour.name)
+        try:
+            got = transfer.download()
+        except LinkTimeout as error:
+            raise Abort(Outcome.REFUSED, f"--resume: cannot download the vehicle's mission: "
+                                         f"{error}") from None
+        problems = differences(items, got, flavour.name)
+        if problems:
+            raise Abort(Outcome.REFUSED, f"--resume: the vehicle's mission is not this "
+                        f"path's ({problems[0]}); fly it anew without --resume")
+        self._stream_progress()
+        timeout_s = self.vehicle.command_timeout_s * (self.vehicle.command_retries + 1)
+        if s.wait(lambda _s: self._current is not None, timeout_s) is None:
+            raise Abort(Outcome.REFUSED, "--resume: the vehicle sends no MISSION_CURRENT")
+        current = self._current
+        state = self.telemetry.state()
+        mission_mode = "AUTO" if flavour.name == "ardupilot" else "MISSION"
+        flying = state.armed and flavour.in_mode(state.custom_mode, mission_mode)
+        if state.armed and not flying:
+            name = flavour.mode_name(state.custom_mode)
+            raise Abort(Outcome.REFUSED, f"--resume: the vehicle is armed in {name}, not "
+                                         f"flying its mission; land it first")
+        if flavour.name == "px4":
+            count = self.camera.discover()
+            if self._image_base is not None:
+                self._first_image = self._image_base
+            elif count is not None:  # no earlier session learnt it: from the progress
+                self._first_image = count - sum(1 for c in self._camera_seqs if c < current)
+            if count is not None and self._first_image is not None:
+                self._recover_images(max(0, min(count - self._first_image,
+                                                len(self._camera_seqs))))
+        self._furthest = current
+        if flying:
+            self._picked_up = "flying"
+            s.airborne = True
+            s.flight_start_s = self.clock.now_s()
+            s.check_battery = True
+        else:
+            todo = [k for k in range(len(self._camera_seqs)) if k not in self._logged]
+            self._picked_up = "restart" if todo else "finished"
+        self.log.event("mission_picked_up", current=current, vehicle=self._picked_up,
+                       armed=state.armed, logged=sorted(self._logged),
+                       image_base=self._first_image if flavour.name == "px4"
+                       else self._image_base, time_s=self.clock.now_s())
+        s.note(f"resuming: the vehicle is at mission item {current} "
+               f"({'flying it' if flying else 'on the ground'})")
+
+    def _restart(self) -> None:
+        """Start the mission again, from the ground, at the first item not done."""
+        s, flavour = self.session, self.session.flavour
+        first = 1 if flavour.name == "ardupilot" else 0
+        taken = {k for k in self._logged if k not in {m.index for m in self._missing}}
+        seq = restart_item(self._items, self._camera_seqs, taken, first)
+        if flavour.name != "px4":
+            # an image of a capture not logged may exist, unproven (its feedback was
+            # missed): from here images map to captures by the vehicle's progress
+            self._image_base = None
+        self._set_current(seq)
+        self.log.event("mission_restart", seq=seq, time_s=self.clock.now_s())
+        self._furthest = seq
+        if flavour.name == "ardupilot" and seq != first:
+            # Copter takes off only with a NAV_TAKEOFF: climb in GUIDED, then AUTO
+            self.actions.set_mode(flavour.control_mode)
+            self.actions.arm()
+            height = float(self._items[seq].params[6])
+            self.commander.send(wire.Command.NAV_TAKEOFF, autopilots.takeoff_params(height))
+            climb_s = height / self.vehicle.max_speed_v_m_s + TAKEOFF_MARGIN_S
+            if s.wait(lambda st: st.pose is not None and abs(
+                    -st.pose.down_m - height) < self.vehicle.settle_position_m,
+                    climb_s) is None:
+                raise Abort(Outcome.REFUSED, f"take-off did not reach {height:.2f} m")
+            self._start(armed=True)
+            return
+        self.actions.set_mode(flavour.control_mode if flavour.name == "ardupilot"
+                              else flavour.hold_mode)
+        self._start()
+
+    def _set_current(self, seq: int) -> None:
+        """MISSION_SET_CURRENT until MISSION_CURRENT shows ``seq``."""
+        v = self.vehicle
+        for _ in range(v.command_retries + 1):
+            self.link.send_mission_set_current(seq)
+            if self.session.wait(lambda _s: self._current == seq, v.command_timeout_s):
+                return
+        raise Abort(Outcome.REFUSED, f"the vehicle did not set mission item {seq} current")
 
     def _set_params(self, wanted: dict[str, tuple[float | None, bool]]) -> None:
         """Set ArduPilot parameters (None: OR in FS_OPTIONS' continue-AUTO bit), read back."""
@@ -148,6 +286,9 @@ class MissionModeFlight(Flight):
 
     def _fly_rows(self) -> None:
         self.reporter.update(phase="mission")
+        if self._picked_up == "finished":  # --resume: landed, every capture accounted for
+            self.session.in_control = False
+            return
         budget_s = (self.vehicle.battery_budget_s + MISSION_END_MARGIN_S)
         deadline = self.clock.deadline(budget_s)
         while not self._mission_over():
@@ -160,7 +301,7 @@ class MissionModeFlight(Flight):
             except LinkLost:
                 self._ride_out_outage()
         self._log_images()
-        self._recover_images(len(self._camera_seqs))  # every camera item has run
+        self._recover_images(len(self._camera_seqs), final=True)  # every camera item ran
         self.session.in_control = False
 
     def _has_image(self, index: int) -> bool:
@@ -200,7 +341,20 @@ class MissionModeFlight(Flight):
             if k is None:
                 self.log.event("image_extra", image_index=image.index, source=image.source)
                 continue
+            if self._image_base is not None and image.source == "camera_feedback":
+                self._recognise_before(k)
             self._record(k, image, "live")
+
+    def _recognise_before(self, k: int) -> None:
+        """ArduPilot: CAMERA_FEEDBACK's img_idx counts every image, so capture ``k``'s
+        image proves those of the captures before it, whose feedback went out while no
+        client listened (an outage, a killed client): log them by their index."""
+        for j in range(k):
+            if j not in self._logged:
+                image = wire.ImageCaptured(component_id=self.camera.component_id,
+                                           index=self._image_base + j, ok=True,
+                                           time_boot_s=None, source="camera_feedback_index")
+                self._record(j, image, "recognised")
 
     def _capture_of(self, image: wire.ImageCaptured) -> int | None:
         """Which capture a confirmation is: PX4's by image index; else the next one, or a
@@ -272,9 +426,11 @@ class MissionModeFlight(Flight):
         self._recover_images(sum(1 for nav in self._camera_navs if nav < current))
         self._log_images()
 
-    def _recover_images(self, passed: int) -> None:
+    def _recover_images(self, passed: int, final: bool = False) -> None:
         """Confirmations of the first ``passed`` captures lost in an outage: PX4's are
-        asked for by index; ArduPilot's cannot be, and are logged unconfirmed."""
+        asked for by index; ArduPilot's cannot be: a later image's index proves them
+        (``_recognise_before``), and at the end (``final``) those still unproven are
+        logged unconfirmed."""
         for k in range(passed):
             if k in self._logged:
                 continue
@@ -297,6 +453,8 @@ class MissionModeFlight(Flight):
                 if match:
                     self._record(k, match[0], "requested")
                     continue
+            if self.session.flavour.name != "px4" and not final:
+                continue  # a later CAMERA_FEEDBACK's img_idx may still prove it
             self._logged.add(k)
             self._missing.append(MissingCapture(k, row, "confirmation lost in a link outage",
                                                 unconfirmed=True,
@@ -313,10 +471,12 @@ class MissionModeFlight(Flight):
         self.log.event("mission_over", time_s=self.clock.now_s(), reached=len(self._reached))
 
     def _final_outcome(self) -> tuple[Outcome, str]:
-        confirmed = self._captures
+        earlier = len(self.resume.logged) if self.resume is not None else 0
+        confirmed = len(self._captures) + earlier
         todo = len(self._capture_rows)
-        if self._missing or len(confirmed) < todo:
+        before = f" ({earlier} in earlier sessions)" if earlier else ""
+        if self._missing or confirmed < todo:
             rows = ", ".join(str(m.row) for m in self._missing)
-            return (Outcome.INCOMPLETE, f"mission flown; {len(confirmed)} of {todo} captures "
-                    f"confirmed" + (f"; unconfirmed at rows {rows}" if rows else ""))
-        return Outcome.COMPLETED, f"mission flown; all {todo} captures confirmed"
+            return (Outcome.INCOMPLETE, f"mission flown; {confirmed} of {todo} captures "
+                    f"confirmed{before}" + (f"; unconfirmed at rows {rows}" if rows else ""))
+        return Outcome.COMPLETED, f"mission flown; all {todo} captures confirmed{before}"

@@ -829,6 +829,11 @@ class Wire:
         self._send(self._conn.mav.mission_ack_encode(
             self.bound_system or 0, AUTOPILOT_COMPONENT_ID, result.value, _MISSION))
 
+    def send_mission_set_current(self, seq: int) -> None:
+        """MISSION_SET_CURRENT: fly ``seq`` next (the vehicle answers MISSION_CURRENT)."""
+        self._send(self._conn.mav.mission_set_current_encode(
+            self.bound_system or 0, AUTOPILOT_COMPONENT_ID, seq))
+
     def send_mission_clear(self) -> None:
         """MISSION_CLEAR_ALL."""
         self._send(self._conn.mav.mission_clear_all_encode(

@@ -60,17 +60,18 @@ def test_px4_mission_mode_through_a_10_s_outage(tmp_path: Path):
 
 def test_ardupilot_mission_mode_through_a_10_s_outage(tmp_path: Path):
     done, log_dir = _fly(tmp_path, "--autopilot", "ardupilot", "--outage", "16:10")
-    # The mission completes; the images taken while the link was down cannot be
-    # confirmed (ArduPilot's CAMERA_FEEDBACK is sent once), so the session says so.
-    assert done.returncode == 1, done.stdout[-2000:] + done.stderr
-    assert "unconfirmed" in done.stderr
+    # The mission completes. ArduPilot sends CAMERA_FEEDBACK once, so the images taken
+    # while the link was down are proven by the img_idx of the next one (which counts
+    # every image), and logged by their index, without a pose.
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr
     assert _events(log_dir, "mission_over") and _events(log_dir, "link_recovered")
     sim = read_jsonl(log_dir / "sim_state.jsonl")
     shots = [r for r in sim if r["kind"] == "capture" and r["result"] == 1]
     assert len(shots) == 4, "the vehicle took every image"
-    unconfirmed = _events(log_dir, "capture_unconfirmed")
     confirmed = _events(log_dir, "capture")
-    assert unconfirmed and len(unconfirmed) + len(confirmed) == 4
+    assert sorted(c["image_index"] for c in confirmed) == sorted(s["image_index"] for s in shots)
+    away = [c for c in confirmed if c["confirmation"] == "camera_feedback_index"]
+    assert away and all(c["recovered"] and c["actual"] is None for c in away)
     outage = [r for r in sim if r["kind"] == "state" and 16.0 <= r["t_s"] < 26.0]
     assert any(not r["on_ground"] and r["mode"] == "AUTO" for r in outage)
     final = [r for r in sim if r["kind"] == "state"][-1]
