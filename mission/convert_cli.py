@@ -1,6 +1,7 @@
 """Console entry point ``convert-mission``: an existing mission in another format.
 
-``path.csv`` -> ``.plan`` (QGroundControl), ``.waypoints`` (QGC WPL 110) or ``.geojson``;
+``path.csv`` -> ``.plan`` (QGroundControl), ``.waypoints`` (QGC WPL 110), ``.geojson`` or
+``.kml``;
 ``.plan`` / ``.waypoints`` -> ``path.csv``. Every format but path.csv carries WGS-84, so
 the mission file must have a ``georef``. The geofence comes from the flight volume: the
 mission's ``flight_volume_min_m``/``max_m``, else ``plan.json`` beside the path (what
@@ -41,6 +42,7 @@ exit status: 0 written, 2 bad input (one line naming the file, item or key).
 example:
   convert-mission out/plan/path.csv --config configs/demo.yaml --to plan --autopilot ardupilot
   convert-mission out/plan/mission.plan --config configs/demo.yaml --to csv --out back.csv
+  convert-mission out/plan/path.csv --config configs/demo.yaml --to kml
 """
 
 
@@ -53,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", type=Path, required=True,
                         help="the mission file (with its georef section)")
     parser.add_argument("--to", choices=TARGETS, required=True,
-                        help="plan, waypoints, geojson (from path.csv) or csv (from a "
+                        help="plan, waypoints, geojson, kml (from path.csv) or csv (from a "
                         "mission file)")
     parser.add_argument("--autopilot", choices=AUTOPILOTS, default="px4",
                         help="whose mission items to write (default px4)")

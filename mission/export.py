@@ -1,6 +1,6 @@
 """Mission files for other tools: which formats exist, how to write one, how to read one.
 
-``plan`` (QGroundControl), ``waypoints`` (QGC WPL 110) and ``geojson`` all carry WGS-84
+``plan`` (QGroundControl), ``waypoints`` (QGC WPL 110), ``geojson`` and ``kml`` all carry WGS-84
 coordinates, so they need the mission file's ``georef``; without it they refuse with
 one line. ``.plan`` and ``.waypoints`` read back into a path in the cloud frame
 (``check-mission``, ``convert-mission``).
@@ -17,11 +17,12 @@ from mission.errors import InputError
 from mission.geojson import format_geojson
 from mission.georef import Georef
 from mission.items import build_mission, mission_path
+from mission.kml import format_kml
 from mission.path import MissionPath
 from mission.qgc_plan import format_plan, parse_plan
 from mission.qgc_wpl import format_waypoints, parse_waypoints
 
-EXPORTS = {"plan": ".plan", "waypoints": ".waypoints", "geojson": ".geojson"}
+EXPORTS = {"plan": ".plan", "waypoints": ".waypoints", "geojson": ".geojson", "kml": ".kml"}
 MISSION_FILE_SUFFIXES = (".plan", ".waypoints")
 
 
@@ -43,6 +44,8 @@ def export_text(fmt: str, path: MissionPath, vehicle: VehicleConfig, georef: Geo
         return format_waypoints(plan)
     if fmt == "geojson":
         return format_geojson(path, plan, georef)
+    if fmt == "kml":
+        return format_kml(path, plan, georef)
     raise ValueError(f"unknown export format {fmt!r}")
 
 

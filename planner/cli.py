@@ -40,7 +40,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--dt", type=float, default=0.2, help="padded sample period (s)")
     parser.add_argument("--export", action="append", choices=tuple(EXPORTS), default=[],
                         metavar="FORMAT", help="also write the mission as FORMAT: plan "
-                        "(QGroundControl), waypoints (QGC WPL 110), geojson; repeatable; "
+                        "(QGroundControl), waypoints (QGC WPL 110), geojson, kml; repeatable; "
                         "needs the mission file's georef")
     parser.add_argument("--autopilot", choices=AUTOPILOTS, default="px4",
                         help="whose mission items the exports hold (default px4)")

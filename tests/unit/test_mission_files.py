@@ -208,7 +208,8 @@ def test_plan_round_trips_through_format_and_parse(demo) -> None:
 # ------------------------------------------------------------------ the CLIs
 
 
-def _run(*args: str) -> subprocess.CompletedProcess:
+def run_module(*args: str) -> subprocess.CompletedProcess:
+    """``python ARGS`` from the repository root, with it on the path."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
                           timeout=120, check=False, cwd=ROOT)
@@ -217,40 +218,46 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 def test_convert_mission_and_check_mission_on_the_files(tmp_path: Path) -> None:
     csv = tmp_path / "path.csv"
     csv.write_text(SMALL_PATH.read_text())
-    run = _run("-m", "mission.convert_cli", str(csv), "--config", str(DEMO), "--to", "plan",
+    run = run_module("-m", "mission.convert_cli", str(csv), "--config", str(DEMO), "--to", "plan",
                "--autopilot", "ardupilot")
     assert run.returncode == 0, run.stderr
     assert "no geofence" in run.stdout
     plan = tmp_path / "path.plan"
-    check = _run("-m", "mission.cli", str(plan), "--config", str(DEMO), "--json")
+    check = run_module("-m", "mission.cli", str(plan), "--config", str(DEMO), "--json")
     assert check.returncode == 0, check.stdout + check.stderr
     assert json.loads(check.stdout)["fit_to_fly"]
     back = tmp_path / "back.csv"
-    run = _run("-m", "mission.convert_cli", str(plan), "--config", str(DEMO), "--to", "csv",
+    run = run_module("-m", "mission.convert_cli", str(plan), "--config", str(DEMO), "--to", "csv",
                "--out", str(back))
     assert run.returncode == 0, run.stderr
     _same_path(read_path_csv(SMALL_PATH), read_path_csv(back))
 
 
-def test_exports_without_a_georef_refuse_in_one_line(tmp_path: Path) -> None:
+def no_georef_mission(tmp_path: Path) -> Path:
+    """The demo mission file without its georef section, in ``tmp_path``."""
     text = DEMO.read_text()
     mission = tmp_path / "nogeo.yaml"
     configs = ROOT / "configs"
     mission.write_text(text.split("georef:")[0].replace("camera.yaml", str(configs / "camera.yaml"))
                        .replace("planner.yaml", str(configs / "planner.yaml"))
                        .replace("vehicle.yaml", str(configs / "vehicle.yaml")))
-    run = _run("-m", "mission.convert_cli", str(SMALL_PATH), "--config", str(mission), "--to",
+    return mission
+
+
+def test_exports_without_a_georef_refuse_in_one_line(tmp_path: Path) -> None:
+    mission = no_georef_mission(tmp_path)
+    run = run_module("-m", "mission.convert_cli", str(SMALL_PATH), "--config", str(mission), "--to",
                "geojson", "--out", str(tmp_path / "x.geojson"))
     assert run.returncode == 2
     assert run.stderr.count("\n") == 1 and "needs WGS-84 coordinates" in run.stderr
     assert "'georef'" in run.stderr and str(mission) in run.stderr
     assert not (tmp_path / "x.geojson").exists() and list(tmp_path.iterdir()) == [mission]
-    run = _run("-m", "mission.cli", str(QGC / "simple_square.plan"), "--config", str(mission))
+    run = run_module("-m", "mission.cli", str(QGC / "simple_square.plan"), "--config", str(mission))
     assert run.returncode == 2 and "needs WGS-84 coordinates" in run.stderr
 
 
 def test_check_mission_refuses_an_unsupported_plan_with_exit_2() -> None:
-    run = _run("-m", "mission.cli", str(QGC / "PX4SITL-PX4-MultiRotor.plan"), "--config",
+    run = run_module("-m", "mission.cli", str(QGC / "PX4SITL-PX4-MultiRotor.plan"), "--config",
                str(DEMO))
     assert run.returncode == 2 and run.stderr.count("\n") == 1
     assert "item 3 (doJumpId 3)" in run.stderr and "DO_CHANGE_SPEED" in run.stderr
