@@ -94,6 +94,9 @@ class MissionPlan:
     altitude_datum: str = "amsl"
     fence_latlon: tuple[tuple[float, float], ...] = ()
     cruise_speed_m_s: float = 1.0
+    capture_tolerances_m: tuple[float | None, ...] = ()
+    """path.csv's ``tolerance_m`` of each capture (camera item) in order; () if none has
+    one. No MAVLink item holds it: the ``.plan`` keeps it beside the camera item."""
 
 
 def _bearing_deg(georef: Georef, yaw_rad: float) -> float:
@@ -176,10 +179,13 @@ def build_mission(path: MissionPath, vehicle: VehicleConfig, georef: Georef, aut
         corners = np.array([[lo[0], lo[1], home_m[2]], [hi[0], lo[1], home_m[2]],
                             [hi[0], hi[1], home_m[2]], [lo[0], hi[1], home_m[2]]])
         fence = tuple((float(a), float(b)) for a, b, _ in georef.to_wgs84(corners))
+    tolerances = tuple(rows[i].tolerance_m for i in path.captures)
     return MissionPlan(home_lla=(float(home[0]), float(home[1]), float(home[2])),
                        items=tuple(items), autopilot=autopilot,
                        altitude_datum=georef.altitude_datum, fence_latlon=fence,
-                       cruise_speed_m_s=vehicle.max_speed_h_m_s)
+                       cruise_speed_m_s=vehicle.max_speed_h_m_s,
+                       capture_tolerances_m=tolerances if any(
+                           t is not None for t in tolerances) else ())
 
 
 # --------------------------------------------------------------------------- and back
@@ -211,7 +217,8 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
     capture, relative yaw, a camera before any waypoint), are an ``InputError`` naming
     ``source`` and the item (``labels[i]``, default ``item i + 1``).
     """
-    rows: list[list] = []  # [xyz, yaw, hold, capture]
+    rows: list[list] = []  # [xyz, yaw, hold, capture, tolerance]
+    tolerances = iter(plan.capture_tolerances_m)
     home_alt = plan.home_lla[2]
     pending_yaw: float | None = None  # ArduPilot's CONDITION_YAW, for the next waypoint
     after_camera = False  # ArduPilot: the waypoint after a camera item is the same pose
@@ -242,7 +249,7 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
             hold = p[0] if command == Command.NAV_WAYPOINT and math.isfinite(p[0]) else 0.0
             if yaw is None:
                 yaw = rows[-1][1] if rows else 0.0
-            rows.append([xyz, yaw, hold, False])
+            rows.append([xyz, yaw, hold, False, None])
         elif command == Command.CONDITION_YAW:
             if p[3] != 0:
                 raise _unsupported(source, where, "CONDITION_YAW relative to the current yaw")
@@ -256,6 +263,7 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
             if not rows:
                 raise InputError(f"{source}: {where}: a camera item before any waypoint")
             rows[-1][3] = True
+            rows[-1][4] = next(tolerances, None)
             after_camera = True
             pending_yaw = None
         else:
@@ -264,5 +272,5 @@ def mission_path(plan: MissionPlan, georef: Georef, source: str,
     if not rows:
         raise InputError(f"{source}: no waypoints")
     return MissionPath(tuple(PathRow(float(xyz[0]), float(xyz[1]), float(xyz[2]), float(yaw),
-                                     float(hold), bool(capture))
-                             for xyz, yaw, hold, capture in rows), source)
+                                     float(hold), bool(capture), tolerance_m=tolerance)
+                             for xyz, yaw, hold, capture, tolerance in rows), source)

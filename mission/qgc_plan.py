@@ -8,6 +8,13 @@ mission (``version`` 2) has ``firmwareType`` (MAV_AUTOPILOT: 12 PX4, 3 ArduPilot
 ``plannedHomePosition`` [lat, lon, alt] and ``items``: ``SimpleItem`` objects with
 ``command``, ``frame``, seven ``params`` (null for NaN), ``autoContinue`` and
 ``doJumpId`` (from 1). The geofence is one inclusion polygon, [lat, lon] corners.
+
+A capture's ``tolerance_m`` (path.csv's column: the position error the photograph
+allows) has no MAVLink param: it goes into the camera item as the extra key
+``"uavCapture": {"tolerance_m": ...}``. QGroundControl's item loader reads the keys it
+knows and ignores others, so the file still opens there; but QGC writes only its own keys
+when it saves a plan, so a plan re-saved in QGC loses them (docs/flying.md says why no
+param could hold it).
 """
 
 from __future__ import annotations
@@ -17,11 +24,13 @@ import math
 from typing import Any
 
 from mission.errors import InputError
-from mission.items import NAV_COMMANDS, Frame, MissionItem, MissionPlan
+from mission.items import CAMERA_COMMANDS, NAV_COMMANDS, Frame, MissionItem, MissionPlan
 
 FIRMWARE = {"px4": 12, "ardupilot": 3}
 VEHICLE_QUADROTOR = 2
 ALTITUDE_MODE_RELATIVE = 1  # QGC's AltitudeMode: relative to home
+EXTRA_KEY = "uavCapture"
+"""Our key in a camera item: ``{"tolerance_m": metres}``."""
 
 
 def _param(value: float) -> float | None:
@@ -31,6 +40,7 @@ def _param(value: float) -> float | None:
 def format_plan(plan: MissionPlan) -> str:
     """The ``.plan`` text of ``plan``."""
     items = []
+    tolerances = iter(plan.capture_tolerances_m)
     for i, item in enumerate(plan.items):
         entry: dict[str, Any] = {}
         if item.command in NAV_COMMANDS and item.frame == Frame.GLOBAL_RELATIVE_ALT:
@@ -39,6 +49,10 @@ def format_plan(plan: MissionPlan) -> str:
         entry.update(autoContinue=item.autocontinue, command=int(item.command),
                      doJumpId=i + 1, frame=int(item.frame),
                      params=[_param(v) for v in item.params], type="SimpleItem")
+        if item.command in CAMERA_COMMANDS:
+            tolerance = next(tolerances, None)
+            if tolerance is not None:
+                entry[EXTRA_KEY] = {"tolerance_m": tolerance}
         items.append(entry)
     polygons = []
     if plan.fence_latlon:
@@ -113,7 +127,7 @@ def parse_plan(text: str, source: str, altitude_datum: str = "amsl"
     if not all(math.isfinite(v) for v in home_lla):
         raise InputError(f"{where}: key 'plannedHomePosition': must be three numbers")
     raw_items = _get(mission, "items", list, where)
-    items, labels = [], []
+    items, labels, tolerances = [], [], []
     for i, raw in enumerate(raw_items):
         jump = raw.get("doJumpId") if isinstance(raw, dict) else None
         label = f"item {i + 1}" + (f" (doJumpId {jump})" if jump is not None else "")
@@ -131,6 +145,8 @@ def parse_plan(text: str, source: str, altitude_datum: str = "amsl"
                                  tuple(_number(v, f"{at}: params") for v in params),
                                  bool(raw.get("autoContinue", True))))
         labels.append(label)
+        if items[-1].command in CAMERA_COMMANDS:
+            tolerances.append(_tolerance(raw.get(EXTRA_KEY), at))
     if not items:
         raise InputError(f"{where}: key 'items': no mission items")
     fence: tuple[tuple[float, float], ...] = ()
@@ -143,5 +159,17 @@ def parse_plan(text: str, source: str, altitude_datum: str = "amsl"
     speed = mission.get("cruiseSpeed", 1.0)
     return MissionPlan(home_lla=home_lla, items=tuple(items), autopilot=autopilot,
                        altitude_datum=altitude_datum, fence_latlon=fence,
-                       cruise_speed_m_s=float(speed) if isinstance(speed, int | float) else 1.0
-                       ), tuple(labels)
+                       cruise_speed_m_s=float(speed) if isinstance(speed, int | float) else 1.0,
+                       capture_tolerances_m=tuple(tolerances) if any(
+                           t is not None for t in tolerances) else ()), tuple(labels)
+
+
+def _tolerance(extra: Any, where: str) -> float | None:
+    """A camera item's ``uavCapture.tolerance_m``: None when absent, else a length > 0."""
+    if extra is None:
+        return None
+    value = _get(extra, "tolerance_m", (int, float), f"{where}: key '{EXTRA_KEY}'")
+    if not 0 < value < math.inf:
+        raise InputError(f"{where}: key '{EXTRA_KEY}.tolerance_m': {value:g} is not a "
+                         "positive length")
+    return float(value)

@@ -261,3 +261,37 @@ def test_check_mission_refuses_an_unsupported_plan_with_exit_2() -> None:
                str(DEMO))
     assert run.returncode == 2 and run.stderr.count("\n") == 1
     assert "item 3 (doJumpId 3)" in run.stderr and "DO_CHANGE_SPEED" in run.stderr
+
+
+def test_tolerance_m_survives_path_csv_to_plan_and_back(demo, tmp_path: Path) -> None:
+    """path.csv's tolerance_m rides in each camera item's "uavCapture" key (no MAVLink
+    param holds it); a capture without one stays without one, on both autopilots."""
+    rows = SMALL_PATH.read_text().splitlines()
+    tolerances = ["", "0.1234", "", "0.35", "0.09"]  # row 0 and row 2's capture: none
+    csv = tmp_path / "path.csv"
+    csv.write_text("\n".join([rows[0] + ",tolerance_m"]
+                             + [f"{r},{t}" for r, t in zip(rows[1:], tolerances, strict=True)])
+                   + "\n")
+    path = read_path_csv(csv)
+    want = [r.tolerance_m for r in path.rows]
+    assert want == [None, 0.1234, None, 0.35, 0.09]
+    for autopilot in ("px4", "ardupilot"):
+        run = run_module("-m", "mission.convert_cli", str(csv), "--config", str(DEMO), "--to",
+                         "plan", "--autopilot", autopilot, "--out", str(tmp_path / "m.plan"))
+        assert run.returncode == 0, run.stderr
+        document = json.loads((tmp_path / "m.plan").read_text())
+        extras = [i.get("uavCapture") for i in document["mission"]["items"]
+                  if i["command"] in (Command.IMAGE_START_CAPTURE, Command.DO_DIGICAM_CONTROL)]
+        assert extras == [{"tolerance_m": 0.1234}, None, {"tolerance_m": 0.35},
+                          {"tolerance_m": 0.09}]
+        back = tmp_path / f"back_{autopilot}.csv"
+        run = run_module("-m", "mission.convert_cli", str(tmp_path / "m.plan"), "--config",
+                         str(DEMO), "--to", "csv", "--out", str(back))
+        assert run.returncode == 0, run.stderr
+        assert [r.tolerance_m for r in read_path_csv(back).rows] == want
+    camera = next(i for i, item in enumerate(document["mission"]["items"])
+                  if item["command"] == Command.DO_DIGICAM_CONTROL)
+    document["mission"]["items"][camera]["uavCapture"] = {"tolerance_m": -1}
+    with pytest.raises(InputError, match=rf"item {camera + 1} .*uavCapture.tolerance_m.*"
+                                         "positive"):
+        parse_plan(json.dumps(document), "bad.plan")
