@@ -1,8 +1,12 @@
-"""JPEG with the EXIF a photogrammetry tool reads: focal length, sensor size, time.
+"""JPEG with the EXIF a photogrammetry tool reads: focal length, sensor size, time, GPS.
 
 The sensor size is given as EXIF does: FocalPlaneX/YResolution in pixels per centimetre
-(unit 3). GPS tags are written only for a georeferenced site; the demo site is not (its
-home latitude/longitude is a simulator setting, not a survey), so none are written.
+(unit 3). GPS tags are written only for a georeferenced site (the mission file's
+``georef``, docs/frames.md): GPSLatitude/GPSLongitude as degrees, minutes and seconds
+(seconds to 1e-4 ", 3 mm), GPSAltitude in the georef's datum, GPSImgDirection (true
+bearing of the view), GPSMapDatum WGS-84. GPSAltitudeRef is 0/1 (above/below sea level)
+for AMSL heights and, for ellipsoidal ones, 2/3 (EXIF 3.0: above/below the ellipsoid),
+since no geoid grid is at hand to convert them.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
+from PIL.TiffImagePlugin import IFDRational
 
 from mission.errors import InputError
 
@@ -24,6 +29,47 @@ _FP_XRES, _FP_YRES, _FP_UNIT = 0xA20E, 0xA20F, 0xA210
 _PIXEL_X, _PIXEL_Y = 0xA002, 0xA003
 _FULL_FRAME_DIAGONAL_MM = 43.27
 JPEG_QUALITY = 92
+_GPS_IFD = 0x8825
+_GPS_VERSION, _GPS_LAT_REF, _GPS_LAT, _GPS_LON_REF, _GPS_LON = 0, 1, 2, 3, 4
+_GPS_ALT_REF, _GPS_ALT, _GPS_DIR_REF, _GPS_DIR, _GPS_DATUM = 5, 6, 16, 17, 18
+_SECONDS_DENOMINATOR = 10_000  # 1e-4 arc second = 3 mm
+_ALTITUDE_DENOMINATOR = 1000  # mm
+
+
+@dataclass(frozen=True, slots=True)
+class GpsPosition:
+    """Where a photograph was taken on the Earth: ``lla`` is (lat, lon in degrees as
+    WGS-84 and EXIF give them, altitude m); the altitude is above the ellipsoid when
+    ``ellipsoidal``, else above mean sea level; ``bearing_rad`` is the true bearing of
+    the view (clockwise from north)."""
+
+    lla: tuple[float, float, float]
+    ellipsoidal: bool
+    bearing_rad: float
+
+
+def _dms(value_deg: float) -> tuple[IFDRational, IFDRational, IFDRational]:
+    seconds = round(abs(value_deg) * 3600.0 * _SECONDS_DENOMINATOR)
+    whole_deg, rest = divmod(seconds, 3600 * _SECONDS_DENOMINATOR)
+    minutes, rest = divmod(rest, 60 * _SECONDS_DENOMINATOR)
+    return (IFDRational(whole_deg, 1), IFDRational(minutes, 1),
+            IFDRational(rest, _SECONDS_DENOMINATOR))
+
+
+def _gps_ifd(exif: Image.Exif, gps: GpsPosition) -> None:
+    lat, lon, alt = gps.lla
+    ifd = exif.get_ifd(_GPS_IFD)
+    ifd[_GPS_VERSION] = b"\x02\x03\x00\x00"
+    ifd[_GPS_LAT_REF] = "N" if lat >= 0 else "S"
+    ifd[_GPS_LAT] = _dms(lat)
+    ifd[_GPS_LON_REF] = "E" if lon >= 0 else "W"
+    ifd[_GPS_LON] = _dms(lon)
+    ifd[_GPS_ALT_REF] = (2 if gps.ellipsoidal else 0) + (1 if alt < 0 else 0)
+    ifd[_GPS_ALT] = IFDRational(round(abs(alt) * _ALTITUDE_DENOMINATOR), _ALTITUDE_DENOMINATOR)
+    ifd[_GPS_DIR_REF] = "T"
+    bearing = float(np.degrees(gps.bearing_rad)) % 360.0
+    ifd[_GPS_DIR] = IFDRational(round(bearing * 100) % 36000, 100)
+    ifd[_GPS_DATUM] = "WGS-84"
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,8 +89,9 @@ class ExifOptics:
 
 
 def write_jpeg(path: Path, rgb: np.ndarray, focal_length_m: float, pixel_pitch_m: float,
-               f_number: float, taken: datetime | None) -> None:
-    """Write rgb (H, W, 3) uint8 as a JPEG with EXIF (time in UTC when given)."""
+               f_number: float, taken: datetime | None, gps: GpsPosition | None = None
+               ) -> None:
+    """Write rgb (H, W, 3) uint8 as a JPEG with EXIF (time in UTC and GPS when given)."""
     h, w = rgb.shape[:2]
     exif = Image.Exif()
     exif[_MAKE] = "uav-capture"
@@ -67,6 +114,8 @@ def write_jpeg(path: Path, rgb: np.ndarray, focal_length_m: float, pixel_pitch_m
         sub[_DATETIME_ORIGINAL] = utc.strftime("%Y:%m:%d %H:%M:%S")
         sub[_SUBSEC_ORIGINAL] = f"{utc.microsecond // 1000:03d}"
         sub[_OFFSET_ORIGINAL] = "+00:00"
+    if gps is not None:
+        _gps_ifd(exif, gps)
     Image.fromarray(rgb).save(path, "JPEG", quality=JPEG_QUALITY, exif=exif)
 
 
@@ -92,3 +141,26 @@ def read_optics(path: Path) -> ExifOptics:
         except ValueError:
             taken = None
     return ExifOptics(float(focal) / 1000.0, unit_m / float(xres), w, h, taken)
+
+
+def read_gps(path: Path) -> GpsPosition | None:
+    """The GPS tags of a JPEG (as ``write_jpeg`` writes them); None if it has none."""
+    try:
+        with Image.open(path) as image:
+            ifd = image.getexif().get_ifd(_GPS_IFD)
+    except (OSError, ValueError) as error:
+        raise InputError(f"{path}: not a readable image: {error}") from None
+    if _GPS_LAT not in ifd or _GPS_LON not in ifd:
+        return None
+
+    def degrees(dms: tuple, negative: bool) -> float:
+        value = float(dms[0]) + float(dms[1]) / 60.0 + float(dms[2]) / 3600.0
+        return -value if negative else value
+
+    lat = degrees(ifd[_GPS_LAT], ifd.get(_GPS_LAT_REF) == "S")
+    lon = degrees(ifd[_GPS_LON], ifd.get(_GPS_LON_REF) == "W")
+    ref = ifd.get(_GPS_ALT_REF, 0)
+    ref = ref[0] if isinstance(ref, bytes) else int(ref)  # a BYTE tag reads as bytes
+    alt = float(ifd.get(_GPS_ALT, 0.0)) * (-1.0 if ref % 2 else 1.0)
+    bearing = float(np.radians(float(ifd.get(_GPS_DIR, 0.0))))
+    return GpsPosition((lat, lon, alt), ellipsoidal=ref >= 2, bearing_rad=bearing)

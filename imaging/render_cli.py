@@ -21,12 +21,13 @@ import numpy as np
 
 from imaging.captures import Capture, read_captures
 from imaging.church_render import WallAtlas, build_atlas, load_church, render_church
-from imaging.exif import write_jpeg
+from imaging.exif import GpsPosition, write_jpeg
 from imaging.optics import apply_lens_blur
 from imaging.pinhole import Intrinsics
 from imaging.splat import point_spacing_m, render_cloud
 from mission.config import Camera, load_mission_config
 from mission.errors import InputError, run_cli
+from mission.georef import Georef, georef_of
 from scenes.church import META_NAME
 
 PROG = "render-images"
@@ -52,7 +53,8 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Render the photograph of every capture of a "
                 "fly-mission --dry-run from the simulator's true pose (state log), with "
                 "camera.yaml's intrinsics and depth-of-field blur. Writes FLIGHT_DIR/images/"
-                "IMG_NNNN.jpg (EXIF: focal length, sensor size, time) and IMG_NNNN.json "
+                "IMG_NNNN.jpg (EXIF: focal length, sensor size, time; GPS when the mission "
+                "file has a georef) and IMG_NNNN.json "
                 "(true pose).",
                 epilog="example: render-images out/flight --config configs/demo.yaml")
     p.add_argument("flight_dir", type=Path, metavar="FLIGHT_DIR")
@@ -99,8 +101,28 @@ def _pose_dict(pose: object) -> dict | None:
     return None if pose is None else {k: round(v, 6) for k, v in asdict(pose).items()}
 
 
+def gps_position(georef: Georef | None, capture: Capture) -> GpsPosition | None:
+    """Where the georeference puts the capture's true pose on the Earth (None: no georef)."""
+    if georef is None:
+        return None
+    pose = capture.true_pose
+    lla = georef.to_wgs84(np.array([[pose.x_m, pose.y_m, pose.z_m]]))[0]
+    return GpsPosition((float(lla[0]), float(lla[1]), float(lla[2])),
+                       ellipsoidal=georef.altitude_datum == "ellipsoid",
+                       bearing_rad=float(georef.bearing_rad(pose.yaw_rad)))
+
+
+def _gps_dict(gps: GpsPosition | None) -> dict | None:
+    if gps is None:
+        return None
+    return {"lat_deg": round(gps.lla[0], 10), "lon_deg": round(gps.lla[1], 10),
+            "alt_m": round(gps.lla[2], 4),
+            "altitude_datum": "ellipsoid" if gps.ellipsoidal else "amsl",
+            "bearing_deg": round(float(np.degrees(gps.bearing_rad)) % 360.0, 4)}
+
+
 def _sidecar(capture: Capture, intr: Intrinsics, camera: Camera, renderer: str,
-             blur_px: float) -> dict:
+             blur_px: float, gps: GpsPosition | None) -> dict:
     return {
         "image": image_name(capture.image_index),
         "image_index": capture.image_index,
@@ -117,8 +139,9 @@ def _sidecar(capture: Capture, intr: Intrinsics, camera: Camera, renderer: str,
                    "focus_distance_m": camera.focus_distance_m, "f_number": camera.f_number},
         "renderer": renderer,
         "max_blur_sigma_px": blur_px,
-        "gps": None,
-        "gps_note": "site not georeferenced: no GPS tags",
+        "gps": _gps_dict(gps),
+        "gps_note": ("EXIF GPS from the true pose and the mission file's georef" if gps
+                     else "site not georeferenced: no GPS tags"),
     }
 
 
@@ -128,6 +151,7 @@ def render_flight(flight_dir: Path, config_path: Path, path_csv: Path | None,
     """Render every photograph of a flight into FLIGHT_DIR/images (replaced whole)."""
     config = load_mission_config(config_path)
     captures = read_captures(flight_dir, config.vehicle, path_csv)
+    georef = georef_of(config.georef, f"{config.source}: georef")
     if scene_dir is None and cloud_path is None:
         default_dir = config.cloud_path.parent
         if (default_dir / META_NAME).is_file():
@@ -158,9 +182,10 @@ def render_flight(flight_dir: Path, config_path: Path, path_csv: Path | None,
             rgb, blur = apply_lens_blur(rgb, depth, config.camera, intr.pixel_pitch_m)
             rgb = add_sensor_noise(rgb, seed * 100003 + capture.image_index)
             name = image_name(capture.image_index)
+            gps = gps_position(georef, capture)
             write_jpeg(tmp / name, rgb, config.camera.focal_length_m, intr.pixel_pitch_m,
-                       config.camera.f_number, capture.wall_time)
-            side = _sidecar(capture, intr, config.camera, renderer, blur)
+                       config.camera.f_number, capture.wall_time, gps)
+            side = _sidecar(capture, intr, config.camera, renderer, blur, gps)
             (tmp / name).with_suffix(".json").write_text(json.dumps(side, indent=1) + "\n")
 
         # photographs are independent: two at a time (NumPy and OpenCV release the GIL)

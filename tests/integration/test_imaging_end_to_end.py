@@ -81,7 +81,21 @@ def test_rendered_photographs_carry_exif_and_the_true_pose(flight: Path):
     assert optics.width_px == 800
     side = json.loads(images[0].with_suffix(".json").read_text())
     assert side["true_pose"]["x_m"] == pytest.approx(SHOTS[0][0], abs=0.2)
-    assert side["gps"] is None
+    # the demo is georeferenced: EXIF GPS of the true pose, as mission/georef.py puts it
+    from imaging.exif import read_gps
+    from mission.georef import georef_of
+
+    config = load_mission_config(DEMO)
+    georef = georef_of(config.georef, "demo")
+    for image in images:
+        pose = json.loads(image.with_suffix(".json").read_text())["true_pose"]
+        want = georef.to_wgs84(np.array([[pose["x_m"], pose["y_m"], pose["z_m"]]]))[0]
+        gps = read_gps(image)
+        assert gps is not None and not gps.ellipsoidal  # demo.yaml: altitude_datum amsl
+        assert abs(gps.lla[0] - want[0]) < 1e-6 and abs(gps.lla[1] - want[1]) < 1e-6
+        assert gps.lla[2] == pytest.approx(want[2], abs=1e-3)
+        bearing = float(georef.bearing_rad(pose["yaw_rad"]))
+        assert np.cos(gps.bearing_rad - bearing) == pytest.approx(1.0, abs=1e-8)
 
 
 def test_mosaic_matches_the_true_texture(flight: Path):

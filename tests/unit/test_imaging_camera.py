@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from imaging.church_render import build_atlas, load_church, render_church
-from imaging.exif import read_optics, write_jpeg
+from imaging.exif import read_gps, read_optics, write_jpeg
 from imaging.optics import blur_diameter_px
 from imaging.pinhole import CameraPose, Intrinsics, PlaneFrame, plane_to_image, project
 from imaging.splat import point_spacing_m, render_cloud
@@ -80,6 +80,36 @@ def test_exif_round_trip(tmp_path: Path):
     assert optics.pixel_pitch_m == pytest.approx(3.3e-6, rel=1e-4)
     assert (optics.width_px, optics.height_px) == (40, 30)
     assert optics.taken == datetime(2026, 12, 15, 10, 20, 30)
+    assert read_gps(tmp_path / "a.jpg") is None  # no georef, no GPS tags
+
+
+@pytest.mark.parametrize("datum", ["amsl", "ellipsoid"])
+def test_gps_exif_of_a_capture_reads_back_where_georef_puts_it(tmp_path: Path, datum: str):
+    """render-images' GPS tags: the capture's true pose through mission/georef.py, read
+    back with Pillow within 1e-6 deg (a bearing of 30 deg, a site east of Greenwich and
+    one south-west of it, below sea level)."""
+    from imaging.captures import Capture
+    from imaging.render_cli import gps_position
+    from mission.config import Georeference
+    from mission.georef import Georef
+
+    for lat, lon, alt in ((49.5938, 17.2509, 219.0), (-33.8688, -70.6693, -12.5)):
+        georef = Georef.from_config(Georeference(
+            origin_lat_deg=lat, origin_lon_deg=lon, origin_alt_m=alt,
+            x_bearing_rad=math.radians(30.0), altitude_datum=datum), "test")
+        capture = Capture(image_index=3, t_s=1.0, true_pose=CameraPose(12.0, -4.5, 3.25, 0.7),
+                          logged_pose=None, confirmed=True, wall_time=None)
+        gps = gps_position(georef, capture)
+        write_jpeg(tmp_path / "g.jpg", np.zeros((8, 8, 3), np.uint8), 0.02, 3e-6, 4.0, None,
+                   gps)
+        got = read_gps(tmp_path / "g.jpg")
+        want = georef.to_wgs84(np.array([[12.0, -4.5, 3.25]]))[0]
+        assert abs(got.lla[0] - want[0]) < 1e-6 and abs(got.lla[1] - want[1]) < 1e-6
+        assert got.lla[2] == pytest.approx(want[2], abs=1e-3)
+        assert got.ellipsoidal == (datum == "ellipsoid")
+        bearing = float(georef.bearing_rad(0.7))  # 30 deg - 0.7 rad
+        assert math.cos(got.bearing_rad - bearing) == pytest.approx(1.0, abs=1e-8)
+    assert gps_position(None, capture) is None
 
 
 def _tiny_church(tmp_path: Path) -> Path:
