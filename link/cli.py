@@ -84,7 +84,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="fly even if check-mission finds errors")
     p.add_argument("--resume", type=Path, default=None, metavar="LOG_DIR",
                    help="fly only the captures not yet confirmed in LOG_DIR's flight log, "
-                        "and append to it")
+                        "and append to it (--mode mission: pick up the vehicle's own "
+                        "mission, or restart it at the first item not done if it landed)")
     p.add_argument("--no-camera-check", action="store_true",
                    help="fly even when the vehicle reports no camera (TRIG_MODE / CAM1_TYPE 0)")
     p.add_argument("--system-id", type=int, default=None, metavar="N",

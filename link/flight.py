@@ -35,8 +35,8 @@ MAVSDK's plugins: ``link.session`` (1, 2: the link and its handles), ``link.pref
 (3), ``link.actions`` (arm, modes, take-off, land, hold, safe stop),
 ``link.sequencer`` (4-6: rows, second chances, link-loss recovery, return) and
 ``link.capture_step`` (one capture). ``MissionModeFlight`` (``link.mission_flight``)
-replaces take-off, rows and ending through the ``_take_off``, ``_fly_rows``,
-``_finish`` and ``_final_outcome`` hooks.
+replaces pre-flight (on ``--resume``), take-off, rows and ending through the
+``_preflight``, ``_take_off``, ``_fly_rows``, ``_finish`` and ``_final_outcome`` hooks.
 """
 
 from __future__ import annotations
