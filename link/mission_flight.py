@@ -152,13 +152,14 @@ class MissionModeFlight(Flight):
         except (CommandDenied, LinkTimeout) as error:
             self.log.event("stream_refused", stream="MISSION_CURRENT", reason=str(error))
 
-    def _start(self, armed: bool = False) -> None:
-        """Arm (unless ``armed``) and send MISSION_START."""
+    def _start(self, first_item: int = 0, armed: bool = False) -> None:
+        """Arm (unless ``armed``) and send MISSION_START from ``first_item`` (PX4 makes
+        param1 its current item: 0 would restart a mission from the beginning)."""
         if not armed:
             self.actions.arm()
         self.session.airborne = True
         self.session.flight_start_s = self.clock.now_s()
-        self.commander.send(wire.Command.MISSION_START, params(0, 0))
+        self.commander.send(wire.Command.MISSION_START, params(first_item, 0))
         self.log.event("mission_started", time_s=self.clock.now_s(),
                        image_base=self._first_image)
         self.session.check_battery = True
@@ -250,11 +251,11 @@ class MissionModeFlight(Flight):
                     -st.pose.down_m - height) < self.vehicle.settle_position_m,
                     climb_s) is None:
                 raise Abort(Outcome.REFUSED, f"take-off did not reach {height:.2f} m")
-            self._start(armed=True)
+            self._start(seq, armed=True)
             return
         self.actions.set_mode(flavour.control_mode if flavour.name == "ardupilot"
                               else flavour.hold_mode)
-        self._start()
+        self._start(seq)
 
     def _set_current(self, seq: int) -> None:
         """MISSION_SET_CURRENT until MISSION_CURRENT shows ``seq``."""
