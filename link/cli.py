@@ -54,6 +54,7 @@ examples:
   fly-mission out/plan/path.csv --link udpin:0.0.0.0:14540 --config configs/vehicle.yaml
   fly-mission out/plan/path.csv --link udpin:0.0.0.0:14540 --resume out/flight
   fly-mission out/plan/path.csv --mode mission --config configs/demo.yaml --dry-run
+  fly-mission out/plan/path.csv --mode mission --config configs/demo.yaml --resume out/flight
 """
 
 
@@ -83,7 +84,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="fly even if check-mission finds errors")
     p.add_argument("--resume", type=Path, default=None, metavar="LOG_DIR",
                    help="fly only the captures not yet confirmed in LOG_DIR's flight log, "
-                        "and append to it")
+                        "and append to it (--mode mission: pick up the vehicle's own "
+                        "mission, or restart it at the first item not done if it landed)")
     p.add_argument("--no-camera-check", action="store_true",
                    help="fly even when the vehicle reports no camera (TRIG_MODE / CAM1_TYPE 0)")
     p.add_argument("--system-id", type=int, default=None, metavar="N",
@@ -283,9 +285,11 @@ def _main(argv: Sequence[str] | None) -> int:
     key = _read_key(args.signing_key) if args.signing_key is not None else None
     log_dir = args.log_dir
     done: frozenset[int] = frozenset()
+    records: list[dict] = []
     if args.resume is not None:
         log_dir = args.resume
-        done = frozenset(done_capture_rows(read_records(args.resume), path_digest(path)))
+        records = read_records(args.resume)
+        done = frozenset(done_capture_rows(records, path_digest(path)))
         left = [r for r in path.captures if r not in done]
         console.print(f"resuming: {len(done)} captures done, {len(left)} to fly")
         if not left:
@@ -293,9 +297,6 @@ def _main(argv: Sequence[str] | None) -> int:
             return EXIT_OK
     georef = None
     if args.mode == "mission":
-        if args.resume is not None:
-            raise InputError("--resume is for offboard mode (a mission is resumed by the "
-                             "vehicle itself)")
         georef = _mission_georef(args.config)
     try:
         _check(path, vehicle, args.config, args.force, console)
@@ -319,7 +320,9 @@ def _main(argv: Sequence[str] | None) -> int:
         with LiveProgress(console) as progress:
             if georef is not None:
                 from link.mission_flight import MissionModeFlight
-                flight = MissionModeFlight(path, vehicle, options, georef, progress)
+                from link.mission_resume import earlier_captures
+                resume = earlier_captures(records) if args.resume is not None else None
+                flight = MissionModeFlight(path, vehicle, options, georef, progress, resume)
             else:
                 flight = Flight(path, vehicle, options, progress)
             result = flight.run()

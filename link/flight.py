@@ -35,8 +35,8 @@ MAVSDK's plugins: ``link.session`` (1, 2: the link and its handles), ``link.pref
 (3), ``link.actions`` (arm, modes, take-off, land, hold, safe stop),
 ``link.sequencer`` (4-6: rows, second chances, link-loss recovery, return) and
 ``link.capture_step`` (one capture). ``MissionModeFlight`` (``link.mission_flight``)
-replaces take-off, rows and ending through the ``_take_off``, ``_fly_rows``,
-``_finish`` and ``_final_outcome`` hooks.
+replaces pre-flight (on ``--resume``), take-off, rows and ending through the
+``_preflight``, ``_take_off``, ``_fly_rows``, ``_finish`` and ``_final_outcome`` hooks.
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ class Flight:
         try:
             try:
                 session.connect()
-                preflight(session, self.actions, self.path)
+                self._preflight()
                 self._take_off()
                 self._fly_rows()
                 self._finish()
@@ -209,6 +209,10 @@ class Flight:
         return result
 
     # ================================================================== the hooks
+
+    def _preflight(self) -> None:
+        """The pre-flight checks (``MissionModeFlight`` on ``--resume``: pick up first)."""
+        preflight(self.session, self.actions, self.path)
 
     def _take_off(self) -> None:
         """Leave the ground and reach the first row (``MissionModeFlight``: upload, start)."""
