@@ -3,7 +3,8 @@
 A path whose captures pitch the camera needs a gimbal that reaches every pitch; flown
 level it would take other images than planned, so neither a vehicle without a gimbal
 nor a pitch outside the gimbal's reported range is flown (``--force`` does not change
-that). A path that never pitches the camera needs nothing new. Pure: the flight asks
+that). A path that never pitches the camera needs no gimbal (one the vehicle has is
+pointed level: ``link.preflight.check_gimbal``). Pure: the flight asks
 the vehicle (``link.gimbal``), this decides.
 """
 

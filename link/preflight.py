@@ -70,12 +70,19 @@ def check_camera(session: Session) -> None:
 
 def check_gimbal(session: Session, path: MissionPath) -> None:
     """Refuse before arming when the path pitches the camera and the vehicle has no gimbal
-    reaching every planned pitch; on success the session gets its ``GimbalClient``."""
+    reaching every planned pitch; on success the session gets its ``GimbalClient``.
+
+    A level path needs no gimbal (a fixed camera is level), but a vehicle that has one is
+    pointed level and confirmed at every capture like any other pitch: a gimbal left
+    where it booted (ArduPilot's servo mount starts mid-range, about -35 deg) or where a
+    pilot's stick put it would photograph the floor."""
     s = session
-    if not gimbal_check.pitched_captures(path):
-        return  # a level path flies as before, with or without a gimbal
     client = GimbalClient(s.link, s.commander, s.clock, autopilot=s.flavour.name)
     info = client.discover(poll=s.poll)
+    if info is None and not gimbal_check.pitched_captures(path):
+        s.log.event("gimbal_check", ok=True, component_id=None, gimbal_device_id=None,
+                    pitch_min_rad=None, pitch_max_rad=None)
+        return  # a level path on a fixed camera flies as before
     limits = None if info is None else (info.pitch_min_rad, info.pitch_max_rad)
     verdict = gimbal_check.judge(path, s.flavour.name, limits)
     s.log.event("gimbal_check", ok=verdict.ok, component_id=None if info is None

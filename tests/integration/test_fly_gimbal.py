@@ -96,6 +96,25 @@ def test_a_pitched_path_is_flown_with_every_pitch_confirmed(tmp_path: Path, auto
     assert "worst pitch error" in done.stderr
 
 
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_a_level_path_on_a_vehicle_with_a_gimbal_is_photographed_level(
+        tmp_path: Path, autopilot: str) -> None:
+    """ArduPilot's servo mount boots mid-range (about -30 deg in the stub, -35 on the real
+    SITL): a level path that trusted the camera to be level would photograph the floor.
+    The gimbal is pointed at 0 and every photograph is taken level; without a gimbal the
+    same path still flies (a fixed camera is level)."""
+    done, log_dir = _fly(tmp_path, LEVEL, "--autopilot", autopilot)
+    assert done.returncode == 0, done.stderr
+    shots = _sim_shots(log_dir)
+    assert len(shots) == len(read_path_csv(LEVEL).captures)
+    for shot in shots:
+        assert abs(shot["gimbal_pitch_rad"]) <= PITCH_TOLERANCE_RAD, shot
+    captures = [r for r in read_jsonl(log_dir / "flight.jsonl") if r["event"] == "capture"]
+    assert all(c["pitch_commanded_rad"] == 0.0 for c in captures)
+    fixed, _ = _fly(tmp_path / "fixed", LEVEL, "--autopilot", autopilot, *NO_GIMBAL)
+    assert fixed.returncode == 0, fixed.stderr
+
+
 def test_a_stalling_gimbal_is_retried_by_the_second_chance(tmp_path: Path) -> None:
     """--gimbal-fail: a stalled gimbal never triggers the camera; the capture is missing
     with its own reason and the second-chance pass takes it at the planned pitch."""
