@@ -35,5 +35,6 @@ capture_latency_s: 0.15       # trigger to exposure: speed x this is added to th
 expected_hover_error_m: 0.2   # this vehicle's hover error (PX4 SIH ~0.2 m); warns on tight plans
 capture_passes: 1             # revisits of missing captures before returning home
 setpoint_feed_forward: none   # none, velocity or acceleration (with position and yaw)
+max_jerk_m_s3: 2.0            # jerk limit of the setpoint motion (null: none, the trapezoid)
 max_cross_track_m: 0.45       # off the planned segment by more: hold (0.75 x demo clearance)
 estimate_hysteresis_s: 1.0    # a position-estimate change counts after lasting this long

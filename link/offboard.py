@@ -9,9 +9,11 @@ sends what that gives *now*. The mission never has to be on time for the vehicle
 safe.
 
 A motion may give a ``Setpoint`` with the velocity (and acceleration) of the planned
-motion as feed-forward: a position-only target makes the vehicle's position controller
-chase a moving point with lag, cutting the corners of the path (ArduPilot SITL: 0.29 m
-on the demo mission); with the velocity the controller moves with the setpoint.
+motion as feed-forward (``motion_setpoints``): a position-only target makes the
+vehicle's position controller chase a moving point with lag, and on a climbing segment
+the horizontal and vertical lags differ, so the vehicle leaves the line (ArduPilot SITL:
+0.28 m on the demo mission, 1.6 m behind the setpoint); with velocity and acceleration
+of a jerk-limited motion the controller moves with the setpoint (0.08 m).
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from dataclasses import dataclass
 
 from link import wire
 from link.telemetry import VehicleClockEstimate
-from mission.frames import NedSetpoint
+from mission.frames import Alignment, NedSetpoint
+from mission.trajectory import SegmentMotion
 
 Vec3 = tuple[float, float, float]
 
@@ -38,6 +41,23 @@ class Setpoint:
 
 
 Motion = Callable[[float], NedSetpoint | Setpoint]
+
+
+def motion_setpoints(motion: SegmentMotion, alignment: Alignment,
+                     feed_forward: str) -> Callable[[float], Setpoint]:
+    """The setpoints of ``motion`` in local NED: pose, plus its velocity (``velocity``) and
+    acceleration (``acceleration``) as feed-forward, the exact derivatives of the position
+    sent at the same instant (``mission.frames`` converts all three), never a stale or
+    differenced value. ``none``: pose only."""
+    if feed_forward == "none":
+        return lambda t: Setpoint(alignment.to_ned(motion.at(t)[0]))
+
+    def at(t: float) -> Setpoint:
+        pose, velocity = motion.at(t)
+        accel = (alignment.vector_to_ned(motion.acceleration(t))
+                 if feed_forward == "acceleration" else None)
+        return Setpoint(alignment.to_ned(pose), alignment.vector_to_ned(velocity), accel)
+    return at
 
 
 def _as_setpoint(target: NedSetpoint | Setpoint) -> Setpoint:

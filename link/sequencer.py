@@ -12,20 +12,19 @@ At the end: back to the start, then land (or hover there: ``end_action``).
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable
 
 from link import wire
 from link.actions import PRESTREAM_S, Actions
 from link.capture_step import CaptureStep, row_pose
 from link.commands import CommandDenied, LinkTimeout
-from link.offboard import Setpoint
+from link.offboard import motion_setpoints
 from link.results import MissingCapture, Outcome
 from link.session import Abort, LinkLost, LowBattery, Session, ned_distance_m
 from link.telemetry import VehicleState
 from link.tracking import SegmentTrack, SegmentWatch, cross_track_m
 from mission.frames import Alignment, CloudPose, wrap_pi
 from mission.path import MissionPath, PathRow
-from mission.trajectory import SegmentMotion, segment_motion
+from mission.trajectory import segment_motion
 
 RECOVER_FRESH_S = 2.5
 """After an outage, wait up to this for a fresh heartbeat (1 Hz) and position."""
@@ -142,7 +141,8 @@ class Sequencer:
         start_row = a
         while True:
             motion = segment_motion(start_row, b, v)
-            start = s.stream.follow(self._setpoints(motion))
+            start = s.stream.follow(motion_setpoints(motion, self.alignment,
+                                                      v.setpoint_feed_forward))
             watch = SegmentWatch(track, start + motion.duration_s,
                                  None if row is None else v.max_cross_track_m, arrive_m)
             seen: list[float | None] = [None]
@@ -168,20 +168,6 @@ class Sequencer:
         s.log.event("segment", row=track.row, samples=track.samples,
                     max_cross_track_m=round(track.max_m, 4),
                     mean_cross_track_m=round(track.mean_m, 4), time_s=s.clock.now_s())
-
-    def _setpoints(self, motion: SegmentMotion) -> Callable[[float], Setpoint]:
-        """The stream's motion: pose, plus velocity / acceleration feed-forward."""
-        align = self.alignment
-        mode = self.session.vehicle.setpoint_feed_forward
-        if mode == "none":
-            return lambda t: Setpoint(align.to_ned(motion.at(t)[0]))
-
-        def at(t: float) -> Setpoint:
-            pose, velocity = motion.at(t)
-            accel = (align.vector_to_ned(motion.acceleration(t))
-                     if mode == "acceleration" else None)
-            return Setpoint(align.to_ned(pose), align.vector_to_ned(velocity), accel)
-        return at
 
     def _hold_for_track(self, track: SegmentTrack) -> PathRow:
         """Off the track by more than max_cross_track_m: stop the setpoint, wait for the

@@ -259,6 +259,10 @@ class VehicleConfig:
     setpoint_feed_forward: str = choice("what the setpoints carry besides position and yaw",
                                         ("none", "velocity", "acceleration"),
                                         default="none")
+    max_jerk_m_s3: float | None = num("jerk limit of the setpoint motion (null: none, "
+                                      "the trapezoid); below the autopilot's own shaping "
+                                      "limit (ArduPilot PSC_JERK_XY/Z 5 m/s3)", lo=0,
+                                      lo_open=True, hi=100, optional=True, default=2.0)
     max_cross_track_m: float = num("hold and report when the vehicle is farther than this "
                                    "off the planned segment (a share of the plan's "
                                    "clearance)", lo=0, lo_open=True, hi=50, default=0.45)

@@ -1,13 +1,18 @@
 """Time-parameterised motion along the path within the vehicle's limits.
 
-The vehicle stops at every row. Between two rows it moves along the straight segment
-with a trapezoidal speed profile (triangular when the segment is too short to reach
-cruise speed): the acceleration is at most ``max_accel_m_s2``, the horizontal part of
-the velocity at most ``max_speed_h_m_s`` and the vertical part at most
-``max_speed_v_m_s``. The yaw turns the short way round at a constant rate of at most
-``max_yaw_rate_rad_s``, spread over the whole segment; when the turn needs longer than
-the translation, the segment lasts the turn and the translation is slowed to match
-(same profile, lower cruise speed), so position and yaw arrive together.
+The vehicle stops at every row (a corner is taken at speed 0: no corner to cut). Between
+two rows it moves along the straight segment with a jerk-limited speed profile: the
+jerk is at most ``max_jerk_m_s3`` (none when null: the trapezoid, whose acceleration
+steps), the acceleration at most ``max_accel_m_s2``, the horizontal part of the velocity
+at most ``max_speed_h_m_s`` and the vertical part at most ``max_speed_v_m_s``; a short
+segment peaks below them. An autopilot that shapes its own reference (ArduPilot's
+position controller limits the jerk of the *total* acceleration, feed-forward included,
+to PSC_JERK_XY/Z, 5 m/s3) then follows the feed-forward as it is, instead of smoothing
+its steps and overshooting each stop (docs/flying.md, "Tracking"). The yaw turns the
+short way round at a constant rate of at most ``max_yaw_rate_rad_s``, spread over the
+whole segment; when the turn needs longer than the translation, the segment lasts the
+turn and the translation is slowed to match (same profile, lower cruise speed), so
+position and yaw arrive together.
 
 A capture row adds its ``hold_s`` of hovering after the arrival. ``sample`` turns the
 whole mission into the thesis's padded ``x,y,z,yaw`` format: one pose every ``dt``,
@@ -42,9 +47,12 @@ def _pose(row: PathRow) -> CloudPose:
 class SegmentMotion:
     """The motion from one row to the next: rest to rest, along the straight segment.
 
-    Along the segment the travelled distance ``s(t)`` accelerates at ``accel_m_s2`` to
-    ``cruise_speed_m_s``, cruises, and decelerates symmetrically to rest at
-    ``duration_s``; the yaw goes from ``start.yaw_rad`` by ``yaw_change_rad`` (in
+    Along the segment the travelled distance ``s(t)`` follows a jerk-limited ("S-curve")
+    speed profile: the acceleration ramps at ``jerk_m_s3`` up to ``accel_m_s2`` (the peak
+    reached, at most the limit), holds, ramps back to 0 at ``cruise_speed_m_s``; cruise;
+    then the mirror image down to rest at ``duration_s``. Position, velocity and
+    acceleration are continuous; with ``jerk_m_s3`` infinite it is the trapezoid (the
+    acceleration steps). The yaw goes from ``start.yaw_rad`` by ``yaw_change_rad`` (in
     [-pi, pi), the short way) at a constant rate. Build it with ``segment_motion``.
     """
 
@@ -55,29 +63,47 @@ class SegmentMotion:
     cruise_speed_m_s: float
     accel_m_s2: float
     yaw_change_rad: float
+    jerk_m_s3: float = math.inf
 
     @property
     def accel_time_s(self) -> float:
-        """Time spent accelerating (and, symmetrically, decelerating)."""
+        """Time spent getting to cruise speed (and, symmetrically, back to rest)."""
         if self.length_m <= _TINY_M:
             return 0.0
-        return self.cruise_speed_m_s / self.accel_m_s2
+        return _ramp_s(self.cruise_speed_m_s, self.accel_m_s2, self.jerk_m_s3)
 
     @property
     def yaw_rate_rad_s(self) -> float:
         """The constant yaw rate of the turn (signed; 0 without a turn)."""
         return self.yaw_change_rad / self.duration_s if self.duration_s > 0 else 0.0
 
-    def _distance(self, t_s: float) -> tuple[float, float]:
-        """Travelled distance (m) and speed (m/s) along the segment at ``t_s``."""
-        a, v, ta, total = (self.accel_m_s2, self.cruise_speed_m_s, self.accel_time_s,
-                           self.duration_s)
-        if t_s < ta:
-            return 0.5 * a * t_s * t_s, a * t_s
-        if t_s <= total - ta:
-            return 0.5 * v * ta + v * (t_s - ta), v
-        left = total - t_s
-        return self.length_m - 0.5 * a * left * left, a * left
+    def _ramp(self, tau_s: float) -> tuple[float, float, float]:
+        """Distance, speed and acceleration ``tau_s`` into the ramp from rest to cruise."""
+        v, a, j = self.cruise_speed_m_s, self.accel_m_s2, self.jerk_m_s3
+        ramp = self.accel_time_s
+        tj = a / j  # each jerk phase (0 for the trapezoid)
+        if tau_s < tj:
+            return j * tau_s ** 3 / 6.0, j * tau_s * tau_s / 2.0, j * tau_s
+        if tau_s <= ramp - tj:
+            u = tau_s - tj
+            v1 = a * tj / 2.0
+            return a * tj * tj / 6.0 + v1 * u + a * u * u / 2.0, v1 + a * u, a
+        u = ramp - tau_s  # the last jerk phase mirrors the first about the ramp's middle
+        return v * ramp / 2.0 - (v * u - j * u ** 3 / 6.0), v - j * u * u / 2.0, j * u
+
+    def _distance(self, t_s: float) -> tuple[float, float, float]:
+        """Travelled distance (m), speed (m/s) and acceleration along the segment."""
+        ramp, total, v = self.accel_time_s, self.duration_s, self.cruise_speed_m_s
+        if t_s < ramp:
+            return self._ramp(t_s)
+        if t_s <= total - ramp:
+            return v * ramp / 2.0 + v * (t_s - ramp), v, 0.0
+        s, speed, accel = self._ramp(total - t_s)
+        return self.length_m - s, speed, -accel
+
+    def _unit(self) -> Vec3:
+        return tuple((e - s) / self.length_m for e, s in
+                     zip(self.end_m, self.start_m, strict=True))
 
     def at(self, t_s: float) -> tuple[CloudPose, Vec3]:
         """Pose and velocity (m/s, cloud frame) ``t_s`` after leaving ``start``.
@@ -93,25 +119,19 @@ class SegmentMotion:
         if self.length_m <= _TINY_M:
             return CloudPose(self.start.x_m, self.start.y_m, self.start.z_m, yaw), \
                 _ZERO_VELOCITY
-        s, speed = self._distance(t_s)
-        ux = (self.end.x_m - self.start.x_m) / self.length_m
-        uy = (self.end.y_m - self.start.y_m) / self.length_m
-        uz = (self.end.z_m - self.start.z_m) / self.length_m
+        s, speed, _ = self._distance(t_s)
+        ux, uy, uz = self._unit()
         pose = CloudPose(self.start.x_m + s * ux, self.start.y_m + s * uy,
                          self.start.z_m + s * uz, yaw)
         return pose, (speed * ux, speed * uy, speed * uz)
 
-
     def acceleration(self, t_s: float) -> Vec3:
-        """Acceleration (m/s2, cloud frame) ``t_s`` after leaving ``start`` (the profile's
-        constant +a / 0 / -a along the segment; 0 outside it)."""
+        """Acceleration (m/s2, cloud frame) ``t_s`` after leaving ``start``: the derivative
+        of ``at``'s velocity (0 outside the motion)."""
         if t_s <= 0 or t_s >= self.duration_s or self.length_m <= _TINY_M:
             return _ZERO_VELOCITY
-        ta = self.accel_time_s
-        along = (self.accel_m_s2 if t_s < ta
-                 else -self.accel_m_s2 if t_s > self.duration_s - ta else 0.0)
-        return tuple(along * (e - s) / self.length_m for e, s in
-                     zip(self.end_m, self.start_m, strict=True))
+        along = self._distance(t_s)[2]
+        return tuple(along * u for u in self._unit())
 
     @property
     def start_m(self) -> Vec3:
@@ -137,46 +157,83 @@ def _speed_limit_along(dx: float, dy: float, dz: float, length_m: float,
     return speed
 
 
-def _rest_to_rest_s(length_m: float, speed_m_s: float, accel_m_s2: float) -> float:
-    """Shortest time over ``length_m`` from rest to rest (trapezoid or triangle)."""
-    if length_m <= _TINY_M:
+def _peak_accel(speed_m_s: float, accel_m_s2: float, jerk_m_s3: float) -> float:
+    """The acceleration a ramp to ``speed_m_s`` reaches: the limit, or less when the jerk
+    phases alone get there (``a^2 / j > v``: then ``a = sqrt(v j)``)."""
+    return min(accel_m_s2, math.sqrt(speed_m_s * jerk_m_s3))
+
+
+def _ramp_s(speed_m_s: float, peak_m_s2: float, jerk_m_s3: float) -> float:
+    """Duration of the ramp from rest to ``speed_m_s`` peaking at ``peak_m_s2``."""
+    if speed_m_s <= 0:
         return 0.0
-    if length_m >= speed_m_s * speed_m_s / accel_m_s2:
-        return length_m / speed_m_s + speed_m_s / accel_m_s2
-    return 2.0 * math.sqrt(length_m / accel_m_s2)
+    return speed_m_s / peak_m_s2 + peak_m_s2 / jerk_m_s3
 
 
-def _cruise_for(length_m: float, duration_s: float, accel_m_s2: float) -> float:
-    """Cruise speed that covers ``length_m`` rest to rest in exactly ``duration_s``.
+def _rest_to_rest_s(length_m: float, speed_m_s: float, accel_m_s2: float,
+                    jerk_m_s3: float) -> float:
+    """Time over ``length_m`` rest to rest cruising at ``speed_m_s``: ``L / v + ramp``
+    (the two ramps cover ``v * ramp``, at the mean speed v / 2)."""
+    peak = _peak_accel(speed_m_s, accel_m_s2, jerk_m_s3)
+    return length_m / speed_m_s + _ramp_s(speed_m_s, peak, jerk_m_s3)
 
-    Solves ``L / v + v / a = T`` for the smaller root; ``T`` is at least the shortest
-    time, so the root is real (a zero discriminant is the triangular profile).
+
+def _top_speed(length_m: float, speed_m_s: float, accel_m_s2: float,
+               jerk_m_s3: float) -> float:
+    """The highest cruise speed (at most ``speed_m_s``) whose two ramps fit in
+    ``length_m``: ``v * ramp(v) <= L``."""
+    a, j = accel_m_s2, jerk_m_s3
+    if speed_m_s * _ramp_s(speed_m_s, _peak_accel(speed_m_s, a, j), j) <= length_m:
+        return speed_m_s
+    # the ramps reach the acceleration limit: v (v / a + a / j) = L
+    v = a / 2.0 * (-a / j + math.sqrt((a / j) ** 2 + 4.0 * length_m / a))
+    if v * j >= a * a:
+        return v
+    return (length_m * math.sqrt(j) / 2.0) ** (2.0 / 3.0)  # jerk phases only: 2 v sqrt(v/j)
+
+
+def _cruise_for(length_m: float, duration_s: float, top_m_s: float, accel_m_s2: float,
+                jerk_m_s3: float) -> float:
+    """Cruise speed (at most ``top_m_s``) that covers ``length_m`` rest to rest in exactly
+    ``duration_s`` (at least the shortest time).
+
+    ``L / v + ramp(v)`` falls as v grows up to the top speed, so bisection finds it.
     """
     if length_m <= _TINY_M:
         return 0.0
-    a, total = accel_m_s2, duration_s
-    disc = max(0.0, a * a * total * total - 4.0 * a * length_m)
-    return (a * total - math.sqrt(disc)) / 2.0
+    lo, hi = 0.0, top_m_s
+    for _ in range(100):
+        mid = (lo + hi) / 2.0
+        if mid <= 0 or _rest_to_rest_s(length_m, mid, accel_m_s2, jerk_m_s3) > duration_s:
+            lo = mid
+        else:
+            hi = mid
+    return hi
 
 
 def segment_motion(a: PathRow, b: PathRow, limits: VehicleConfig) -> SegmentMotion:
-    """The fastest rest-to-rest motion from row ``a`` to row ``b`` within ``limits``."""
+    """The fastest rest-to-rest motion from row ``a`` to row ``b`` within ``limits``
+    (speed, acceleration, jerk ``max_jerk_m_s3`` when set, yaw rate)."""
     dx, dy, dz = b.x_m - a.x_m, b.y_m - a.y_m, b.z_m - a.z_m
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     yaw_change = wrap_pi(b.yaw_rad - a.yaw_rad)
     if abs(yaw_change) <= _TINY_RAD:
         yaw_change = 0.0
     accel = limits.max_accel_m_s2
-    translate_s = 0.0
+    jerk = math.inf if limits.max_jerk_m_s3 is None else limits.max_jerk_m_s3
+    translate_s = top = 0.0
     if length > _TINY_M:
-        top_speed = _speed_limit_along(dx, dy, dz, length, limits)
-        translate_s = _rest_to_rest_s(length, top_speed, accel)
+        top = _top_speed(length, _speed_limit_along(dx, dy, dz, length, limits), accel,
+                         jerk)
+        translate_s = _rest_to_rest_s(length, top, accel, jerk)
     turn_s = abs(yaw_change) / limits.max_yaw_rate_rad_s
     duration = max(translate_s, turn_s)
+    cruise = top if duration <= translate_s else _cruise_for(length, duration, top,
+                                                             accel, jerk)
     return SegmentMotion(start=_pose(a), end=_pose(b), length_m=length,
-                         duration_s=duration,
-                         cruise_speed_m_s=_cruise_for(length, duration, accel),
-                         accel_m_s2=accel, yaw_change_rad=yaw_change)
+                         duration_s=duration, cruise_speed_m_s=cruise,
+                         accel_m_s2=_peak_accel(cruise, accel, jerk) if cruise else accel,
+                         yaw_change_rad=yaw_change, jerk_m_s3=jerk)
 
 
 @dataclass(frozen=True, slots=True)

@@ -28,7 +28,11 @@ SEV_INFO = mavlink.MAV_SEVERITY_INFO
 
 MASK_POS_YAW = 0x09F8  # 2552: position + yaw, what MAVSDK set_position_ned sends
 MASK_POS = 0x0DF8  # 3576: position only
-ACCEPTED_MASKS = (MASK_POS_YAW, MASK_POS)
+MASK_POS_VEL_YAW = 0x09C0  # 2496: position + velocity feed-forward + yaw
+MASK_POS_VEL_ACC_YAW = 0x0800  # 2048: position + velocity + acceleration + yaw
+ACCEPTED_MASKS = (MASK_POS_YAW, MASK_POS, MASK_POS_VEL_YAW, MASK_POS_VEL_ACC_YAW)
+"""What both real autopilots accept; the feed-forward is not modelled (the stub's
+controller follows the position), so it is read and ignored."""
 FORCE_MAGIC = 21196
 TAKEOFF_REACHED_M = 0.15
 POSITION_LOSS_LAND_S = 1.0
@@ -434,7 +438,7 @@ class Autopilot(ABC):
             return None
         if not all(math.isfinite(c) for c in (x, y, z)):
             return None
-        if type_mask == MASK_POS_YAW:
+        if type_mask != MASK_POS:  # the yaw is given
             if not math.isfinite(yaw):
                 return None
             return Target(x, y, min(z, 0.0), wrap_pi(yaw))

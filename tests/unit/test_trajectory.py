@@ -23,9 +23,12 @@ from mission.trajectory import (
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 BASE = load_vehicle(CONFIGS / "vehicle.yaml")
-# Round numbers for the worked examples: 1.5 m/s h, 0.8 m/s v, 1 m/s^2, 45 deg/s.
+# Round numbers for the worked examples: 1.5 m/s h, 0.8 m/s v, 1 m/s^2, 45 deg/s; no
+# jerk limit (the trapezoid) unless JERKY says 2 m/s^3.
 LIMITS = dataclasses.replace(BASE, max_speed_h_m_s=1.5, max_speed_v_m_s=0.8,
-                             max_accel_m_s2=1.0, max_yaw_rate_rad_s=math.pi / 4)
+                             max_accel_m_s2=1.0, max_yaw_rate_rad_s=math.pi / 4,
+                             max_jerk_m_s3=None)
+JERKY = dataclasses.replace(LIMITS, max_jerk_m_s3=2.0)
 
 
 def row(x: float, y: float, z: float, yaw: float = 0.0, hold: float = 0.0,
@@ -97,7 +100,7 @@ def test_yaw_wrap_takes_the_short_way() -> None:
 
 def _check_limits(a: PathRow, b: PathRow, limits: VehicleConfig) -> None:
     seg = segment_motion(a, b, limits)
-    n = 400
+    n = 800
     ts = np.linspace(0.0, seg.duration_s, n + 1)
     states = [seg.at(float(t)) for t in ts]
     pos = np.array([[p.x_m, p.y_m, p.z_m] for p, _ in states])
@@ -117,6 +120,12 @@ def _check_limits(a: PathRow, b: PathRow, limits: VehicleConfig) -> None:
         kink = limits.max_accel_m_s2 * dt * dt / 8
         assert np.allclose(np.diff(pos, axis=0), (vel[1:] + vel[:-1]) / 2 * dt,
                            rtol=0, atol=kink + 1e-9)
+        if limits.max_jerk_m_s3 is not None:
+            # the acceleration (the feed-forward) is continuous, its jerk within the limit
+            acc = np.array([seg.acceleration(float(t)) for t in ts])
+            jerk = np.linalg.norm(np.diff(acc, axis=0), axis=1) / dt
+            assert np.all(jerk <= limits.max_jerk_m_s3 * (1 + 1e-6) + eps)
+            assert np.all(np.linalg.norm(acc, axis=1) <= limits.max_accel_m_s2 + eps)
         yaw_rate = np.abs(np.diff(yaw)) / dt
         assert np.all(yaw_rate <= limits.max_yaw_rate_rad_s * (1 + 1e-6) + eps)
         turned = yaw[-1] - yaw[0]
@@ -130,10 +139,11 @@ angle = st.floats(-2 * math.pi, 2 * math.pi, allow_nan=False)
 @settings(max_examples=60, deadline=None)
 @given(a=st.tuples(coord, coord, coord, angle), b=st.tuples(coord, coord, coord, angle),
        vh=st.floats(0.2, 10), vv=st.floats(0.1, 5), acc=st.floats(0.2, 10),
-       yaw_rate=st.floats(0.1, 3))
-def test_limits_never_exceeded(a, b, vh, vv, acc, yaw_rate) -> None:
+       yaw_rate=st.floats(0.1, 3), jerk=st.one_of(st.none(), st.floats(0.2, 50)))
+def test_limits_never_exceeded(a, b, vh, vv, acc, yaw_rate, jerk) -> None:
     limits = dataclasses.replace(BASE, max_speed_h_m_s=vh, max_speed_v_m_s=vv,
-                                 max_accel_m_s2=acc, max_yaw_rate_rad_s=yaw_rate)
+                                 max_accel_m_s2=acc, max_yaw_rate_rad_s=yaw_rate,
+                                 max_jerk_m_s3=jerk)
     _check_limits(row(*a), row(*b), limits)
 
 
@@ -201,3 +211,85 @@ def test_acceleration_follows_the_trapezoid() -> None:
     assert motion.acceleration(motion.duration_s / 2) == pytest.approx((0.0, 0.0, 0.0))
     assert motion.acceleration(motion.duration_s - 0.5) == pytest.approx((-1.0, 0.0, 0.0))
     assert motion.acceleration(-1.0) == (0.0, 0.0, 0.0)
+
+
+# ---------------------------------------------------------------- jerk-limited profile
+
+
+def test_s_curve_long_segment_worked() -> None:
+    # 10 m at 1.5 m/s, 1 m/s^2, 2 m/s^3: the acceleration ramps 0.5 s up to 1 m/s^2 (v =
+    # j t^2 / 2 = 0.25 m/s), holds 1 s (to 1.25 m/s), ramps 0.5 s down (1.5 m/s): a ramp of
+    # v/a + a/j = 2 s over v * 2 / 2 = 1.5 m; cruise 7 m; T = L / v + 2 = 8.667 s, 0.5 s
+    # longer than the trapezoid.
+    seg = segment_motion(row(0, 0, 2), row(10, 0, 2), JERKY)
+    assert seg.duration_s == pytest.approx(10 / 1.5 + 2.0)
+    assert (seg.cruise_speed_m_s, seg.accel_m_s2, seg.accel_time_s) == pytest.approx(
+        (1.5, 1.0, 2.0))
+    pose, vel = seg.at(0.5)
+    assert (pose.x_m, vel[0], seg.acceleration(0.5)[0]) == pytest.approx((2 * 0.5 ** 3 / 6,
+                                                                          0.25, 1.0))
+    assert seg.at(1.5)[1][0] == pytest.approx(1.25)
+    pose, vel = seg.at(2.0)
+    assert (pose.x_m, vel[0], seg.acceleration(2.0)[0]) == pytest.approx((1.5, 1.5, 0.0))
+    assert seg.at(seg.duration_s / 2)[0].x_m == pytest.approx(5.0)
+    assert seg.acceleration(seg.duration_s - 0.25)[0] == pytest.approx(-0.5)  # j * 0.25
+
+
+def test_s_curve_short_segments_worked() -> None:
+    # 1 m: the ramps still reach 1 m/s^2; v (v / a + a / j) = 1 -> v = (sqrt(17) - 1) / 4
+    # = 0.781 m/s, T = 1 / v + v + 0.5 = 2.562 s (trapezoid: 2 s).
+    one = segment_motion(row(0, 0, 2), row(0, 1, 2), JERKY)
+    v = (math.sqrt(17) - 1) / 4
+    assert one.cruise_speed_m_s == pytest.approx(v)
+    assert one.duration_s == pytest.approx(1 / v + v + 0.5)
+    # 0.25 m: jerk phases only, 2 v sqrt(v / j) = L -> v = 2^(-5/3) m/s, peak acceleration
+    # sqrt(v j) = 2^(-1/3) = 0.794 m/s^2 (below the limit), T = 4 sqrt(v / j) = 2^(2/3) s.
+    short = segment_motion(row(0, 0, 2), row(0.25, 0, 2), JERKY)
+    assert short.cruise_speed_m_s == pytest.approx(2 ** (-5 / 3))
+    assert short.accel_m_s2 == pytest.approx(2 ** (-1 / 3))
+    assert short.duration_s == pytest.approx(2 ** (2 / 3))
+    assert short.at(short.duration_s / 2)[0].x_m == pytest.approx(0.125)
+
+
+def test_s_curve_turn_stretches_the_segment() -> None:
+    # the half turn needs 4 s; 1 m then cruises at the v where 1 / v + ramp(v) = 4 s
+    seg = segment_motion(row(0, 0, 2, 0.0), row(1, 0, 2, math.pi - 1e-12), JERKY)
+    assert seg.duration_s == pytest.approx(4.0)
+    v = seg.cruise_speed_m_s
+    ramp = v / seg.accel_m_s2 + seg.accel_m_s2 / 2.0
+    assert 1 / v + ramp == pytest.approx(4.0)
+    assert seg.at(4.0 - 1e-9)[0].x_m == pytest.approx(1.0)
+
+
+def test_corner_of_90_degrees_is_taken_at_rest() -> None:
+    # every row is a stop: at a 90 deg corner the speed is 0 from both sides (the corner
+    # speed that cuts nothing), and position, velocity and acceleration are continuous.
+    corner = MissionPath((row(0, 0, 2), row(2, 0, 2), row(2, 2, 2)))
+    timing = plan_timing(corner, JERKY)
+    t_corner = timing.arrival_s[1]
+    for t in (t_corner - 1e-6, t_corner, t_corner + 1e-6):
+        pose, vel = timing.at(t)
+        assert (pose.x_m, pose.y_m) == pytest.approx((2.0, 0.0), abs=1e-6)
+        assert math.hypot(*vel) == pytest.approx(0.0, abs=1e-6)
+    a_in = timing.segments[0].acceleration(timing.segments[0].duration_s - 1e-6)
+    a_out = timing.segments[1].acceleration(1e-6)
+    assert math.hypot(*a_in) == pytest.approx(0.0, abs=1e-5)  # j * 1e-6
+    assert math.hypot(*a_out) == pytest.approx(0.0, abs=1e-5)
+
+
+@pytest.mark.parametrize("limits", [LIMITS, JERKY], ids=["trapezoid", "s-curve"])
+def test_feed_forward_is_the_derivative_of_the_position(limits: VehicleConfig) -> None:
+    # a climbing diagonal: central differences of the position are the velocity, of the
+    # velocity the acceleration (the S-curve's to O(h^2); the trapezoid's but at its steps)
+    seg = segment_motion(row(0, 0, 1), row(3, 1, 3), limits)
+    h = 1e-5
+    for t in np.linspace(0.01, seg.duration_s - 0.01, 97):
+        p0, p1 = seg.at(t - h)[0], seg.at(t + h)[0]
+        _, vel = seg.at(t)
+        dpos = [(b - a) / (2 * h) for a, b in zip((p0.x_m, p0.y_m, p0.z_m),
+                                                  (p1.x_m, p1.y_m, p1.z_m), strict=True)]
+        assert dpos == pytest.approx(vel, abs=1e-6)
+        if limits.max_jerk_m_s3 is not None:
+            dvel = [(b - a) / (2 * h) for a, b in zip(seg.at(t - h)[1], seg.at(t + h)[1],
+                                                      strict=True)]
+            assert dvel == pytest.approx(seg.acceleration(t), abs=1e-4)
