@@ -17,12 +17,16 @@ overrides and prints one JSON line (docs/flying.md, "Tracking"):
   median of the per-hold maxima;
 - ``beyond_hover_m``: ``cross_track_max_m - hover_max_m``, the tracking error the target
   of issue 9 bounds (<= 0.10 m);
+- ``moving_p95_m`` / ``hover_p95_m`` / ``beyond_hover_p95_m``: the same per sample, as
+  95th percentiles (independent of how long the vehicle moved or hovered: PX4 SIH hovers
+  in 8 s capture windows, far longer than its segments);
 - captures confirmed, mission time (arming to landing, vehicle clock), track holds.
 """
 
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import math
 import statistics
@@ -37,6 +41,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from link.tracking import cross_track_m  # noqa: E402
 from tests.integration.sitl import read_tlog, running_sitl  # noqa: E402
 
 VEHICLE_YAML = ROOT / "configs" / "vehicle.yaml"
@@ -49,28 +54,57 @@ def _records(log_dir: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
-def hover_noise(records: list[dict], tlog: list, hold_s: float) -> list[float]:
-    """Per capture hold: the largest distance of the vehicle's LOCAL_POSITION_NED from the
-    fixed setpoint, from ``hold_s`` after the arrival until the setpoint moves on."""
+def _quantile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+
+
+def tracking_samples(records: list[dict], tlog: list, hold_s: float
+                     ) -> tuple[list[float], list[float], list[float]]:
+    """From the flight log and the .tlog: the cross-track error of every LOCAL_POSITION_NED
+    sample while a planned segment's setpoint moves (from its first move to the client's
+    ``segment`` record, against the segment from the held setpoint to the one at that
+    record), the distance of every sample from the fixed setpoint while holding at a
+    capture row (from ``hold_s`` after its ``waypoint`` record, settled, until the setpoint
+    moves on), and the largest of those per hold."""
     sent = [(m.time_boot_ms / 1000.0, (m.x, m.y, m.z)) for m in tlog
             if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
     own = [(m.time_boot_ms / 1000.0, (m.x, m.y, m.z)) for m in tlog
            if m.get_type() == "LOCAL_POSITION_NED" and m.get_srcSystem() != 255]
+    times = [t for t, _ in sent]
+
+    def sent_at(t: float) -> tuple[float, tuple]:
+        i = max(0, bisect.bisect_right(times, t) - 1)
+        return sent[i]
+
+    def first_move(t: float) -> float | None:
+        i = max(0, bisect.bisect_right(times, t) - 1)
+        held = sent[i][1]
+        return next((tt for tt, p in sent[i:] if math.dist(p, held) > 1e-4), None)
+
     captured = {r["row"] for r in records if r["event"] == "capture"}
-    out = []
+    moving: list[float] = []
+    hover: list[float] = []
+    hover_max: list[float] = []
+    last_wp: float | None = None
     for r in records:
-        if r["event"] != "waypoint" or r["row"] not in captured:
-            continue
-        start = r["time_s"] + hold_s
-        after = [(t, p) for t, p in sent if t >= start]
-        if not after:
-            continue
-        held = after[0][1]
-        end = next((t for t, p in after if math.dist(p, held) > 1e-4), after[-1][0])
-        errors = [math.dist(p, held) for t, p in own if start <= t <= end]
-        if errors:
-            out.append(max(errors))
-    return out
+        if r["event"] == "waypoint":
+            last_wp = r["time_s"]
+            if r["row"] in captured:
+                start = r["time_s"] + hold_s
+                held = sent_at(start)[1]
+                end = first_move(start) or sent[-1][0]
+                errors = [math.dist(p, held) for t, p in own if start <= t <= end]
+                hover += errors
+                if errors:
+                    hover_max.append(max(errors))
+        elif r["event"] == "segment" and last_wp is not None:
+            t0 = first_move(last_wp)
+            if t0 is None:
+                continue
+            a, b = sent_at(last_wp)[1], sent_at(r["time_s"])[1]
+            moving += [cross_track_m(p, a, b) for t, p in own if t0 <= t <= r["time_s"]]
+    return moving, hover, hover_max
 
 
 def summary(log_dir: Path, code: int, wall_s: float, hold_s: float) -> dict[str, object]:
@@ -80,21 +114,24 @@ def summary(log_dir: Path, code: int, wall_s: float, hold_s: float) -> dict[str,
     end = next((r for r in reversed(records) if r["event"] == "session_end"), {})
     times = [r["time_s"] for r in records if "time_s" in r and r["event"] in (
         "armed", "landed", "disarmed")]
-    hover = hover_noise(records, read_tlog(log_dir / "flight.tlog"), hold_s)
-    ct_max = max(segs) if segs else None
-    h_max = max(hover) if hover else None
-    return {
+    moving, hover, hover_max = tracking_samples(records, read_tlog(log_dir / "flight.tlog"),
+                                                hold_s)
+    out: dict[str, object] = {
         "exit": code,
         "confirmed": sum(r["event"] == "capture" for r in records),
-        "cross_track_max_m": round(ct_max, 3) if segs else None,
+        "cross_track_max_m": round(max(segs), 3) if segs else None,
         "cross_track_median_m": round(statistics.median(segs), 3) if segs else None,
-        "hover_max_m": round(h_max, 3) if hover else None,
-        "hover_median_m": round(statistics.median(hover), 3) if hover else None,
-        "beyond_hover_m": (round(ct_max - h_max, 3)
-                           if ct_max is not None and h_max is not None else None),
-        "track_holds": end.get("track_holds"),
-        "mission_time_s": round(max(times) - min(times), 1) if times else None,
-        "wall_s": round(wall_s, 1), "client_cpu_s": end.get("client_cpu_s")}
+        "hover_max_m": round(max(hover_max), 3) if hover_max else None,
+        "hover_median_m": round(statistics.median(hover_max), 3) if hover_max else None}
+    if moving and hover:
+        out["beyond_hover_m"] = round(max(segs) - max(hover_max), 3)
+        out["moving_p95_m"] = round(_quantile(moving, 0.95), 3)
+        out["hover_p95_m"] = round(_quantile(hover, 0.95), 3)
+        out["beyond_hover_p95_m"] = round(out["moving_p95_m"] - out["hover_p95_m"], 3)
+    out.update({"track_holds": end.get("track_holds"),
+                "mission_time_s": round(max(times) - min(times), 1) if times else None,
+                "wall_s": round(wall_s, 1), "client_cpu_s": end.get("client_cpu_s")})
+    return out
 
 
 def _fly(path_csv: Path, config: Path, log_dir: Path, *args: str) -> tuple[int, float]:
@@ -114,8 +151,12 @@ def main(argv: list[str]) -> None:
                     choices=("ardupilot", "px4", "stub-ardupilot", "stub-px4"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--keep", type=Path, help="keep the log here")
+    ap.add_argument("--analyse", action="store_true", help="only analyse the --keep log")
     args = ap.parse_args(argv)
     vehicle = yaml.safe_load(VEHICLE_YAML.read_text())
+    if args.analyse:
+        print(json.dumps(summary(args.keep, 0, 0.0, vehicle["hold_s"])))
+        return
     for item in args.set:
         key, value = item.split("=", 1)
         vehicle[key] = yaml.safe_load(value)

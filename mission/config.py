@@ -258,7 +258,10 @@ class VehicleConfig:
                                 lo=0, hi=5, default=1)
     setpoint_feed_forward: str = choice("what the setpoints carry besides position and yaw",
                                         ("none", "velocity", "acceleration"),
-                                        default="none")
+                                        default="acceleration")
+    max_accel_v_m_s2: float | None = num("vertical part of the acceleration at most this "
+                                         "(null: max_accel_m_s2 alone)", lo=0,
+                                         lo_open=True, hi=20, optional=True, default=0.5)
     max_jerk_m_s3: float | None = num("jerk limit of the setpoint motion (null: none, "
                                       "the trapezoid); below the autopilot's own shaping "
                                       "limit (ArduPilot PSC_JERK_XY/Z 5 m/s3)", lo=0,

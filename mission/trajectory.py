@@ -157,6 +157,17 @@ def _speed_limit_along(dx: float, dy: float, dz: float, length_m: float,
     return speed
 
 
+def _accel_limit_along(dx: float, dy: float, dz: float, length_m: float,
+                       limits: VehicleConfig) -> float:
+    """Largest acceleration along the direction: ``max_accel_m_s2``, and its vertical part
+    at most ``max_accel_v_m_s2`` when that is set."""
+    vertical = abs(dz) / length_m
+    accel = limits.max_accel_m_s2
+    if limits.max_accel_v_m_s2 is not None and vertical > 0:
+        accel = min(accel, limits.max_accel_v_m_s2 / vertical)
+    return accel
+
+
 def _peak_accel(speed_m_s: float, accel_m_s2: float, jerk_m_s3: float) -> float:
     """The acceleration a ramp to ``speed_m_s`` reaches: the limit, or less when the jerk
     phases alone get there (``a^2 / j > v``: then ``a = sqrt(v j)``)."""
@@ -213,7 +224,7 @@ def _cruise_for(length_m: float, duration_s: float, top_m_s: float, accel_m_s2: 
 
 def segment_motion(a: PathRow, b: PathRow, limits: VehicleConfig) -> SegmentMotion:
     """The fastest rest-to-rest motion from row ``a`` to row ``b`` within ``limits``
-    (speed, acceleration, jerk ``max_jerk_m_s3`` when set, yaw rate)."""
+    (speed, acceleration, vertical acceleration and jerk when set, yaw rate)."""
     dx, dy, dz = b.x_m - a.x_m, b.y_m - a.y_m, b.z_m - a.z_m
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     yaw_change = wrap_pi(b.yaw_rad - a.yaw_rad)
@@ -223,6 +234,7 @@ def segment_motion(a: PathRow, b: PathRow, limits: VehicleConfig) -> SegmentMoti
     jerk = math.inf if limits.max_jerk_m_s3 is None else limits.max_jerk_m_s3
     translate_s = top = 0.0
     if length > _TINY_M:
+        accel = _accel_limit_along(dx, dy, dz, length, limits)
         top = _top_speed(length, _speed_limit_along(dx, dy, dz, length, limits), accel,
                          jerk)
         translate_s = _rest_to_rest_s(length, top, accel, jerk)

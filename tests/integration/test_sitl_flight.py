@@ -16,11 +16,13 @@ import subprocess
 import sys
 from collections import Counter
 from collections.abc import Iterator
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
 import yaml
 
+from link.tracking import cross_track_m
 from mission.frames import Alignment, CloudPose
 from mission.path import read_path_csv
 from tests.integration.faults_support import (
@@ -149,6 +151,70 @@ def test_mission_every_capture_confirmed_on_the_real_autopilot(sitl: Sitl, sitl_
     assert f"{n}/{n} captures confirmed" in done.stdout + done.stderr
     _assert_captures_match_telemetry(log_dir, sitl.autopilot, CAPTURE_ROWS)
     _assert_landed(log_dir)
+
+
+CROSS_TRACK_BOUND_M = {"ardupilot": 0.15}
+"""How far the SITL's own LOCAL_POSITION_NED may stray from the planned polyline between
+the first row and the last. ArduPilot SITL with the jerk-limited reference and position +
+velocity + acceleration setpoints: 0.09-0.11 m on this path, 0.06-0.10 m on the demo
+mission (its hover alone 0.04-0.07 m from the setpoint); position-only setpoints on the
+trapezoid: 0.28 m. 0.15 m is half of that, 0.04 m above the worst seen. PX4 SIH's hover
+wanders 0.3-0.9 m from a fixed setpoint (docs/flying.md, "Tracking"), more than any
+tracking error: not bounded here."""
+CLOCK_LEAD_LIMIT_S = 1.0
+"""The bound needs setpoints on the vehicle's time: when the client's estimate of the
+SITL's clock ran ahead of the SITL by more than this (a loaded machine slows the
+lock-stepped SITL below its 10x; seen at load 9-12 on 2 cores: 2.0-2.5 s ahead, and
+then 0.09-0.30 m off; 0.2-0.8 s ahead: 0.09-0.11 m), the flight says nothing about
+tracking and the check is skipped, saying so."""
+
+
+def _distance_to_path_m(point: tuple[float, float, float],
+                        polyline: list[tuple[float, float, float]]) -> float:
+    return min(cross_track_m(point, a, b) for a, b in pairwise(polyline))
+
+
+def _client_clock_lead_s(messages: list, start_s: float, end_s: float) -> float:
+    """Largest lead of the setpoints' time_boot_ms (the client's estimate of the vehicle's
+    clock) over the newest LOCAL_POSITION_NED heard before each was sent, in [start, end]."""
+    newest = None
+    lead = 0.0
+    for m in messages:  # in the order the client wrote them
+        if m.get_type() == "LOCAL_POSITION_NED" and m.get_srcSystem() != 255:
+            newest = m.time_boot_ms / 1000.0
+        elif (m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and newest is not None
+              and start_s <= newest <= end_s):
+            lead = max(lead, m.time_boot_ms / 1000.0 - newest)
+    return lead
+
+
+def test_track_stays_on_the_planned_path(sitl: Sitl, sitl_flight):
+    """The SITL's own position telemetry against the planned polyline, from the first
+    row reached to the last row's waypoint."""
+    bound = CROSS_TRACK_BOUND_M.get(sitl.autopilot)
+    if bound is None:
+        pytest.skip(f"{sitl.autopilot}: hover wander exceeds any tracking error")
+    done, log_dir = sitl_flight
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    records = flight_records(log_dir)
+    start = next(r["time_s"] for r in records if r["event"] == "takeoff_done")
+    end = max(r["time_s"] for r in records if r["event"] == "waypoint")
+    messages = read_tlog(log_dir / "flight.tlog")
+    lead = _client_clock_lead_s(messages, start, end)
+    if lead > CLOCK_LEAD_LIMIT_S:
+        pytest.skip(f"machine too loaded to measure tracking: the client's clock ran "
+                    f"{lead:.2f} s ahead of the SITL's")
+    path = read_path_csv(SITL_PATH)
+    vehicle = yaml.safe_load(VEHICLE_YAML.read_text())
+    align = Alignment.for_path(path.rows[0].position_m, vehicle["takeoff_height_m"], None,
+                               math.radians(vehicle["heading_deg"]))
+    polyline = [_ned(align.to_ned(CloudPose(r.x_m, r.y_m, r.z_m, r.yaw_rad)))
+                for r in path.rows]
+    flown = [s for s in TlogTrack(messages).samples if start <= s.t_s <= end]
+    assert len(flown) > 100, "the SITL's own position telemetry over the mission"
+    worst = max(flown, key=lambda s: _distance_to_path_m(s.position, polyline))
+    off = _distance_to_path_m(worst.position, polyline)
+    assert off <= bound, f"{off:.3f} m off the planned path at t = {worst.t_s:.1f} s"
 
 
 MILESTONES = frozenset({"connected", "camera", "preflight_ok", "armed", "takeoff_done",

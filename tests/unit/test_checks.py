@@ -176,14 +176,14 @@ def test_geofence_from_cloud_bounds_less_clearance() -> None:
 def test_flight_time_worked_numbers() -> None:
     limits = dataclasses.replace(VEHICLE, max_speed_h_m_s=1.5, max_speed_v_m_s=0.8,
                                  max_accel_m_s2=1.0, max_yaw_rate_rad_s=math.pi / 4,
-                                 max_jerk_m_s3=2.0)
+                                 max_jerk_m_s3=2.0, max_accel_v_m_s2=0.5)
     a = PathRow(0.0, 0.0, 1.5, 0.0, 0.0, False)
     b = PathRow(10.0, 0.0, 1.5, 0.0, 1.0, True)
     t = flight_time_s(_path(a, b), limits)
     # the jerk-limited profile the client flies (mission.trajectory): a ramp to v takes
-    # v / a + a / j and covers v times that over 2; 1.5 m climbing at 0.8 m/s: 1.3 s
-    # over 1.04 m, so it cruises
-    climb = 1.5 / 0.8 + 0.8 + 0.5
+    # v / a + a / j and covers v times that over 2; 1.5 m climbing at 0.8 m/s and
+    # 0.5 m/s^2: 1.85 s over 1.48 m, so it cruises
+    climb = 1.5 / 0.8 + 0.8 / 0.5 + 0.5 / 2
     leg = 10 / 1.5 + 1.5 + 0.5
     assert t["takeoff_s"] == pytest.approx(climb)
     assert t["landing_s"] == pytest.approx(climb)

@@ -24,10 +24,10 @@ from mission.trajectory import (
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 BASE = load_vehicle(CONFIGS / "vehicle.yaml")
 # Round numbers for the worked examples: 1.5 m/s h, 0.8 m/s v, 1 m/s^2, 45 deg/s; no
-# jerk limit (the trapezoid) unless JERKY says 2 m/s^3.
+# jerk limit (the trapezoid) and no vertical acceleration limit unless JERKY says 2 m/s^3.
 LIMITS = dataclasses.replace(BASE, max_speed_h_m_s=1.5, max_speed_v_m_s=0.8,
                              max_accel_m_s2=1.0, max_yaw_rate_rad_s=math.pi / 4,
-                             max_jerk_m_s3=None)
+                             max_jerk_m_s3=None, max_accel_v_m_s2=None)
 JERKY = dataclasses.replace(LIMITS, max_jerk_m_s3=2.0)
 
 
@@ -126,6 +126,8 @@ def _check_limits(a: PathRow, b: PathRow, limits: VehicleConfig) -> None:
             jerk = np.linalg.norm(np.diff(acc, axis=0), axis=1) / dt
             assert np.all(jerk <= limits.max_jerk_m_s3 * (1 + 1e-6) + eps)
             assert np.all(np.linalg.norm(acc, axis=1) <= limits.max_accel_m_s2 + eps)
+            if limits.max_accel_v_m_s2 is not None:
+                assert np.all(np.abs(acc[:, 2]) <= limits.max_accel_v_m_s2 + eps)
         yaw_rate = np.abs(np.diff(yaw)) / dt
         assert np.all(yaw_rate <= limits.max_yaw_rate_rad_s * (1 + 1e-6) + eps)
         turned = yaw[-1] - yaw[0]
@@ -139,11 +141,12 @@ angle = st.floats(-2 * math.pi, 2 * math.pi, allow_nan=False)
 @settings(max_examples=60, deadline=None)
 @given(a=st.tuples(coord, coord, coord, angle), b=st.tuples(coord, coord, coord, angle),
        vh=st.floats(0.2, 10), vv=st.floats(0.1, 5), acc=st.floats(0.2, 10),
-       yaw_rate=st.floats(0.1, 3), jerk=st.one_of(st.none(), st.floats(0.2, 50)))
-def test_limits_never_exceeded(a, b, vh, vv, acc, yaw_rate, jerk) -> None:
+       yaw_rate=st.floats(0.1, 3), jerk=st.one_of(st.none(), st.floats(0.2, 50)),
+       acc_v=st.one_of(st.none(), st.floats(0.1, 10)))
+def test_limits_never_exceeded(a, b, vh, vv, acc, yaw_rate, jerk, acc_v) -> None:
     limits = dataclasses.replace(BASE, max_speed_h_m_s=vh, max_speed_v_m_s=vv,
                                  max_accel_m_s2=acc, max_yaw_rate_rad_s=yaw_rate,
-                                 max_jerk_m_s3=jerk)
+                                 max_jerk_m_s3=jerk, max_accel_v_m_s2=acc_v)
     _check_limits(row(*a), row(*b), limits)
 
 
@@ -249,6 +252,21 @@ def test_s_curve_short_segments_worked() -> None:
     assert short.accel_m_s2 == pytest.approx(2 ** (-1 / 3))
     assert short.duration_s == pytest.approx(2 ** (2 / 3))
     assert short.at(short.duration_s / 2)[0].x_m == pytest.approx(0.125)
+
+
+def test_vertical_acceleration_limit_worked() -> None:
+    # 2 m straight up, vertical acceleration at most 0.5 m/s^2 (ArduPilot's z axis
+    # overshot at 1 m/s^2): ramp 0.8 / 0.5 + 0.5 / 2 = 1.85 s over 1.48 m, T = 2 / 0.8 + 1.85
+    limits = dataclasses.replace(JERKY, max_accel_v_m_s2=0.5)
+    up = segment_motion(row(0, 0, 1), row(0, 0, 3), limits)
+    assert (up.accel_m_s2, up.duration_s) == pytest.approx((0.5, 2 / 0.8 + 1.85))
+    assert up.acceleration(1.0)[2] == pytest.approx(0.5)
+    # 3 m across, 4 m up: along the line at most 0.5 / 0.8 = 0.625 m/s^2, vertical 0.5
+    diag = segment_motion(row(0, 0, 1), row(3, 0, 5), limits)
+    assert diag.accel_m_s2 == pytest.approx(0.625)
+    assert diag.acceleration(1.0) == pytest.approx((0.375, 0.0, 0.5))
+    # level: the vertical limit does not apply
+    assert segment_motion(row(0, 0, 1), row(3, 0, 1), limits).accel_m_s2 == 1.0
 
 
 def test_s_curve_turn_stretches_the_segment() -> None:
