@@ -162,11 +162,14 @@ trapezoid: 0.28 m. 0.15 m is half of that, 0.04 m above the worst seen. PX4 SIH'
 wanders 0.3-0.9 m from a fixed setpoint (docs/flying.md, "Tracking"), more than any
 tracking error: not bounded here."""
 CLOCK_LEAD_LIMIT_S = 1.0
-"""The bound needs setpoints on the vehicle's time: when the client's estimate of the
-SITL's clock ran ahead of the SITL by more than this (a loaded machine slows the
-lock-stepped SITL below its 10x; seen at load 9-12 on 2 cores: 2.0-2.5 s ahead, and
-then 0.09-0.30 m off; 0.2-0.8 s ahead: 0.09-0.11 m), the flight says nothing about
-tracking and the check is skipped, saying so."""
+STREAM_GAP_LIMIT_S = 0.25
+"""The bound needs setpoints on the vehicle's time. A loaded machine breaks that two
+ways at 10x: the client's estimate of the SITL's clock runs ahead of a SITL slowed below
+its speed-up (seen at load 9-12 on 2 cores: 2.0-2.5 s ahead, then 0.09-0.30 m off), and
+the stream stalls (a 48 ms stall of the client is 0.48 s of vehicle time, over which
+ArduPilot extrapolates the last target's velocity and acceleration; seen at load 14:
+0.21 m off). Then the flight says nothing about tracking and the check is skipped,
+saying so; with the clock within 1 s and no gap over 0.25 s (5 periods): 0.09-0.11 m."""
 
 
 def _distance_to_path_m(point: tuple[float, float, float],
@@ -174,18 +177,24 @@ def _distance_to_path_m(point: tuple[float, float, float],
     return min(cross_track_m(point, a, b) for a, b in pairwise(polyline))
 
 
-def _client_clock_lead_s(messages: list, start_s: float, end_s: float) -> float:
-    """Largest lead of the setpoints' time_boot_ms (the client's estimate of the vehicle's
-    clock) over the newest LOCAL_POSITION_NED heard before each was sent, in [start, end]."""
-    newest = None
-    lead = 0.0
+def _setpoint_timing_s(messages: list, start_s: float, end_s: float
+                       ) -> tuple[float, float]:
+    """In [start, end] of vehicle time: the largest lead of the setpoints' time_boot_ms
+    (the client's estimate of the vehicle's clock) over the newest LOCAL_POSITION_NED
+    heard before each was sent, and the largest gap between two setpoints."""
+    newest = previous = None
+    lead = gap = 0.0
     for m in messages:  # in the order the client wrote them
         if m.get_type() == "LOCAL_POSITION_NED" and m.get_srcSystem() != 255:
             newest = m.time_boot_ms / 1000.0
-        elif (m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and newest is not None
-              and start_s <= newest <= end_s):
-            lead = max(lead, m.time_boot_ms / 1000.0 - newest)
-    return lead
+        elif m.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            sent = m.time_boot_ms / 1000.0
+            if newest is not None and start_s <= newest <= end_s:
+                lead = max(lead, sent - newest)
+                if previous is not None:
+                    gap = max(gap, sent - previous)
+            previous = sent
+    return lead, gap
 
 
 def test_track_stays_on_the_planned_path(sitl: Sitl, sitl_flight):
@@ -200,10 +209,10 @@ def test_track_stays_on_the_planned_path(sitl: Sitl, sitl_flight):
     start = next(r["time_s"] for r in records if r["event"] == "takeoff_done")
     end = max(r["time_s"] for r in records if r["event"] == "waypoint")
     messages = read_tlog(log_dir / "flight.tlog")
-    lead = _client_clock_lead_s(messages, start, end)
-    if lead > CLOCK_LEAD_LIMIT_S:
+    lead, gap = _setpoint_timing_s(messages, start, end)
+    if lead > CLOCK_LEAD_LIMIT_S or gap > STREAM_GAP_LIMIT_S:
         pytest.skip(f"machine too loaded to measure tracking: the client's clock ran "
-                    f"{lead:.2f} s ahead of the SITL's")
+                    f"{lead:.2f} s ahead of the SITL's, setpoints {gap:.2f} s apart")
     path = read_path_csv(SITL_PATH)
     vehicle = yaml.safe_load(VEHICLE_YAML.read_text())
     align = Alignment.for_path(path.rows[0].position_m, vehicle["takeoff_height_m"], None,
