@@ -13,7 +13,7 @@ motion as feed-forward (``motion_setpoints``): a position-only target makes the
 vehicle's position controller chase a moving point with lag, and on a climbing segment
 the horizontal and vertical lags differ, so the vehicle leaves the line (ArduPilot SITL:
 0.28 m on the demo mission, 1.6 m behind the setpoint); with velocity and acceleration
-of a jerk-limited motion the controller moves with the setpoint (0.08 m).
+of a jerk-limited motion the controller moves with the setpoint (0.06 m; docs/flying.md).
 """
 
 from __future__ import annotations
