@@ -12,6 +12,7 @@ At the end: back to the start, then land (or hover there: ``end_action``).
 from __future__ import annotations
 
 import enum
+import math
 
 from link import wire
 from link.actions import PRESTREAM_S, Actions
@@ -101,6 +102,10 @@ class Sequencer:
     def take_off(self) -> None:
         """Arm and leave the ground (``Actions.take_off``), climb to the first row."""
         s = self.session
+        v = s.vehicle
+        if (s.flavour.name == "ardupilot" and v.setpoint_feed_forward != "none"
+                and v.guided_timeout_s is not None):
+            self._set_guided_timeout(v.guided_timeout_s)
         ground = self.actions.ground_pose()
         first = self.path.rows[0]
         first_ned = self.alignment.to_ned(row_pose(first))
@@ -116,6 +121,26 @@ class Sequencer:
             self.move(via(self.alignment.to_cloud(start)), first)
         s.check_battery = True
         s.log.event("takeoff_done", time_s=s.clock.now_s())
+
+    def _set_guided_timeout(self, timeout_s: float) -> None:
+        """ArduPilot extrapolates a position + velocity + acceleration target with its own
+        velocity and acceleration until GUID_TIMEOUT (3 s by default) passes without a new
+        one: a client stalled for 3 s took ArduPilot SITL 3.6 m off the path (0.07 m with
+        0.25 s; position-only targets are held, 0.19 m). Set it before arming (read back);
+        refuse the flight when the vehicle does not take it."""
+        s = self.session
+        component = s.telemetry.autopilot_component
+        for _ in range(s.vehicle.command_retries + 1):
+            s.link.send_param_set(component, "GUID_TIMEOUT", timeout_s, False)
+            s.pause(s.vehicle.command_timeout_s)
+            got = s.telemetry.param(component, "GUID_TIMEOUT")
+            if got is not None and math.isclose(got.value(False), timeout_s, abs_tol=1e-3):
+                s.log.event("param_set", name="GUID_TIMEOUT", value=timeout_s)
+                return
+        raise Abort(Outcome.REFUSED, f"could not set GUID_TIMEOUT to {timeout_s:g} s (with "
+                                     "feed-forward setpoints a stalled link would let the "
+                                     "vehicle fly on for its timeout; or guided_timeout_s: "
+                                     "null, or setpoint_feed_forward: none)")
 
     # ------------------------------------------------------------------ moving
 

@@ -266,6 +266,11 @@ class VehicleConfig:
                                       "the trapezoid); below the autopilot's own shaping "
                                       "limit (ArduPilot PSC_JERK_XY/Z 5 m/s3)", lo=0,
                                       lo_open=True, hi=100, optional=True, default=2.0)
+    guided_timeout_s: float | None = num("ArduPilot: GUID_TIMEOUT set before arming when "
+                                         "the setpoints carry feed-forward (it flies on "
+                                         "with the last velocity and acceleration that "
+                                         "long); null: left as it is", lo=0.1, hi=5,
+                                         optional=True, default=0.25)
     max_cross_track_m: float = num("hold and report when the vehicle is farther than this "
                                    "off the planned segment (a share of the plan's "
                                    "clearance)", lo=0, lo_open=True, hi=50, default=0.45)
