@@ -81,9 +81,15 @@ class SetpointStream:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.sent = 0
-        # a fixed target goes out with zero feed-forward too: ArduPilot switches GUIDED's
-        # controller (position-only: its waypoint controller) by what a target carries,
-        # and the switch between a move and a hold upset it (0.08 m hover errors, not 0.03)
+        self.set_feed_forward(feed_forward)
+
+    def set_feed_forward(self, feed_forward: str) -> None:
+        """What a fixed target carries from now on (``none``, ``velocity``,
+        ``acceleration``): zero feed-forward with the setpoint kind of the moves.
+
+        ArduPilot switches GUIDED's controller (position-only: its position shaper) by what
+        a target carries, and the switch between a move and a hold upset it (0.08 m hover
+        errors, not 0.03)."""
         zero = (0.0, 0.0, 0.0)
         self._hold_velocity = None if feed_forward == "none" else zero
         self._hold_accel = zero if feed_forward == "acceleration" else None

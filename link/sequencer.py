@@ -94,6 +94,8 @@ class Sequencer:
         self.alignment = alignment
         self.step = step
         self.reached_row = 0
+        # what the setpoints carry (position-only when ArduPilot's GUID_TIMEOUT was not set)
+        self.feed_forward = session.vehicle.setpoint_feed_forward
         self.segments: list[SegmentTrack] = []
         self.track_holds = 0
 
@@ -103,9 +105,15 @@ class Sequencer:
         """Arm and leave the ground (``Actions.take_off``), climb to the first row."""
         s = self.session
         v = s.vehicle
-        if (s.flavour.name == "ardupilot" and v.setpoint_feed_forward != "none"
-                and v.guided_timeout_s is not None):
-            self._set_guided_timeout(v.guided_timeout_s)
+        if (s.flavour.name == "ardupilot" and self.feed_forward != "none"
+                and v.guided_timeout_s is not None
+                and not self._set_guided_timeout(v.guided_timeout_s)):
+            self.feed_forward = "none"  # a held position target is safe without it
+            s.stream.set_feed_forward("none")
+            s.log.event("feed_forward_off", reason="GUID_TIMEOUT not set")
+            s.note(f"could not set GUID_TIMEOUT to {v.guided_timeout_s:g} s: flying with "
+                   "position-only setpoints (a stalled link would let feed-forward fly "
+                   "on for the vehicle's timeout)", 4)
         ground = self.actions.ground_pose()
         first = self.path.rows[0]
         first_ned = self.alignment.to_ned(row_pose(first))
@@ -122,12 +130,12 @@ class Sequencer:
         s.check_battery = True
         s.log.event("takeoff_done", time_s=s.clock.now_s())
 
-    def _set_guided_timeout(self, timeout_s: float) -> None:
+    def _set_guided_timeout(self, timeout_s: float) -> bool:
         """ArduPilot extrapolates a position + velocity + acceleration target with its own
         velocity and acceleration until GUID_TIMEOUT (3 s by default) passes without a new
         one: a client stalled for 3 s took ArduPilot SITL 3.6 m off the path (0.07 m with
-        0.25 s; position-only targets are held, 0.19 m). Set it before arming (read back);
-        refuse the flight when the vehicle does not take it."""
+        0.25 s; position-only targets are held, 0.19 m). Set it before arming, read back;
+        False when the vehicle did not take it."""
         s = self.session
         component = s.telemetry.autopilot_component
         for _ in range(s.vehicle.command_retries + 1):
@@ -136,11 +144,8 @@ class Sequencer:
             got = s.telemetry.param(component, "GUID_TIMEOUT")
             if got is not None and math.isclose(got.value(False), timeout_s, abs_tol=1e-3):
                 s.log.event("param_set", name="GUID_TIMEOUT", value=timeout_s)
-                return
-        raise Abort(Outcome.REFUSED, f"could not set GUID_TIMEOUT to {timeout_s:g} s (with "
-                                     "feed-forward setpoints a stalled link would let the "
-                                     "vehicle fly on for its timeout; or guided_timeout_s: "
-                                     "null, or setpoint_feed_forward: none)")
+                return True
+        return False
 
     # ------------------------------------------------------------------ moving
 
@@ -167,7 +172,7 @@ class Sequencer:
         while True:
             motion = segment_motion(start_row, b, v)
             start = s.stream.follow(motion_setpoints(motion, self.alignment,
-                                                      v.setpoint_feed_forward))
+                                                      self.feed_forward))
             watch = SegmentWatch(track, start + motion.duration_s,
                                  None if row is None else v.max_cross_track_m, arrive_m)
             seen: list[float | None] = [None]

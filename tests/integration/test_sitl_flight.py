@@ -226,6 +226,29 @@ def test_track_stays_on_the_planned_path(sitl: Sitl, sitl_flight):
     assert off <= bound, f"{off:.3f} m off the planned path at t = {worst.t_s:.1f} s"
 
 
+def test_guided_timeout_set_before_arming(sitl: Sitl, sitl_flight):
+    """ArduPilot with feed-forward setpoints: the SITL itself reports GUID_TIMEOUT at
+    guided_timeout_s before it first reports armed (a stalled link then stops it within
+    0.25 s instead of flying on for 3 s: docs/flying.md, "Tracking")."""
+    if sitl.autopilot != "ardupilot":
+        pytest.skip("PX4 does not extrapolate its offboard target")
+    _, log_dir = sitl_flight
+    vehicle = yaml.safe_load(VEHICLE_YAML.read_text())
+    want = vehicle["guided_timeout_s"]
+    confirmed = armed = None
+    for i, m in enumerate(read_tlog(log_dir / "flight.tlog")):
+        if m.get_srcSystem() == 255 or m.get_srcComponent() != 1:
+            continue
+        if (m.get_type() == "PARAM_VALUE" and m.param_id == "GUID_TIMEOUT"
+                and math.isclose(m.param_value, want, abs_tol=1e-6) and confirmed is None):
+            confirmed = i
+        if (m.get_type() == "HEARTBEAT" and armed is None and m.type != 6
+                and m.base_mode & 128):
+            armed = i
+    assert confirmed is not None, f"the SITL never reported GUID_TIMEOUT = {want}"
+    assert armed is not None and confirmed < armed, "GUID_TIMEOUT set before arming"
+
+
 MILESTONES = frozenset({"connected", "camera", "preflight_ok", "armed", "takeoff_done",
                         "waypoint", "capture", "land", "disarmed", "landed", "session_end"})
 """The flight log's events that make its shape; estimate, mode and text events differ in
