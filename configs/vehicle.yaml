@@ -37,6 +37,6 @@ capture_passes: 1             # revisits of missing captures before returning ho
 setpoint_feed_forward: acceleration  # none, velocity or acceleration (with position and yaw)
 max_jerk_m_s3: 2.0            # jerk limit of the setpoint motion (null: none, the trapezoid)
 max_accel_v_m_s2: 0.5         # vertical part of the acceleration (null: max_accel_m_s2 alone)
-guided_timeout_s: 0.25        # ArduPilot GUID_TIMEOUT set before arming with feed-forward (null: leave it)
+guided_timeout_s: 0.25        # ArduPilot GUID_TIMEOUT set with feed-forward (null: leave it)
 max_cross_track_m: 0.45       # off the planned segment by more: hold (0.75 x demo clearance)
 estimate_hysteresis_s: 1.0    # a position-estimate change counts after lasting this long
