@@ -12,20 +12,20 @@ At the end: back to the start, then land (or hover there: ``end_action``).
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable
+import math
 
 from link import wire
 from link.actions import PRESTREAM_S, Actions
 from link.capture_step import CaptureStep, row_pose
 from link.commands import CommandDenied, LinkTimeout
-from link.offboard import Setpoint
+from link.offboard import motion_setpoints
 from link.results import MissingCapture, Outcome
 from link.session import Abort, LinkLost, LowBattery, Session, ned_distance_m
 from link.telemetry import VehicleState
 from link.tracking import SegmentTrack, SegmentWatch, cross_track_m
 from mission.frames import Alignment, CloudPose, wrap_pi
 from mission.path import MissionPath, PathRow
-from mission.trajectory import SegmentMotion, segment_motion
+from mission.trajectory import segment_motion
 
 RECOVER_FRESH_S = 2.5
 """After an outage, wait up to this for a fresh heartbeat (1 Hz) and position."""
@@ -94,6 +94,8 @@ class Sequencer:
         self.alignment = alignment
         self.step = step
         self.reached_row = 0
+        # what the setpoints carry (position-only when ArduPilot's GUID_TIMEOUT was not set)
+        self.feed_forward = session.vehicle.setpoint_feed_forward
         self.segments: list[SegmentTrack] = []
         self.track_holds = 0
 
@@ -102,6 +104,16 @@ class Sequencer:
     def take_off(self) -> None:
         """Arm and leave the ground (``Actions.take_off``), climb to the first row."""
         s = self.session
+        v = s.vehicle
+        if (s.flavour.name == "ardupilot" and self.feed_forward != "none"
+                and v.guided_timeout_s is not None
+                and not self._set_guided_timeout(v.guided_timeout_s)):
+            self.feed_forward = "none"  # a held position target is safe without it
+            s.stream.set_feed_forward("none")
+            s.log.event("feed_forward_off", reason="GUID_TIMEOUT not set")
+            s.note(f"could not set GUID_TIMEOUT to {v.guided_timeout_s:g} s: flying with "
+                   "position-only setpoints (a stalled link would let feed-forward fly "
+                   "on for the vehicle's timeout)", 4)
         ground = self.actions.ground_pose()
         first = self.path.rows[0]
         first_ned = self.alignment.to_ned(row_pose(first))
@@ -117,6 +129,23 @@ class Sequencer:
             self.move(via(self.alignment.to_cloud(start)), first)
         s.check_battery = True
         s.log.event("takeoff_done", time_s=s.clock.now_s())
+
+    def _set_guided_timeout(self, timeout_s: float) -> bool:
+        """ArduPilot extrapolates a position + velocity + acceleration target with its own
+        velocity and acceleration until GUID_TIMEOUT (3 s by default) passes without a new
+        one: a client stalled for 3 s took ArduPilot SITL 3.6 m off the path (0.07 m with
+        0.25 s; position-only targets are held, 0.19 m). Set it before arming, read back;
+        False when the vehicle did not take it."""
+        s = self.session
+        component = s.telemetry.autopilot_component
+        for _ in range(s.vehicle.command_retries + 1):
+            s.link.send_param_set(component, "GUID_TIMEOUT", timeout_s, False)
+            s.pause(s.vehicle.command_timeout_s)
+            got = s.telemetry.param(component, "GUID_TIMEOUT")
+            if got is not None and math.isclose(got.value(False), timeout_s, abs_tol=1e-3):
+                s.log.event("param_set", name="GUID_TIMEOUT", value=timeout_s)
+                return True
+        return False
 
     # ------------------------------------------------------------------ moving
 
@@ -142,7 +171,8 @@ class Sequencer:
         start_row = a
         while True:
             motion = segment_motion(start_row, b, v)
-            start = s.stream.follow(self._setpoints(motion))
+            start = s.stream.follow(motion_setpoints(motion, self.alignment,
+                                                      self.feed_forward))
             watch = SegmentWatch(track, start + motion.duration_s,
                                  None if row is None else v.max_cross_track_m, arrive_m)
             seen: list[float | None] = [None]
@@ -168,20 +198,6 @@ class Sequencer:
         s.log.event("segment", row=track.row, samples=track.samples,
                     max_cross_track_m=round(track.max_m, 4),
                     mean_cross_track_m=round(track.mean_m, 4), time_s=s.clock.now_s())
-
-    def _setpoints(self, motion: SegmentMotion) -> Callable[[float], Setpoint]:
-        """The stream's motion: pose, plus velocity / acceleration feed-forward."""
-        align = self.alignment
-        mode = self.session.vehicle.setpoint_feed_forward
-        if mode == "none":
-            return lambda t: Setpoint(align.to_ned(motion.at(t)[0]))
-
-        def at(t: float) -> Setpoint:
-            pose, velocity = motion.at(t)
-            accel = (align.vector_to_ned(motion.acceleration(t))
-                     if mode == "acceleration" else None)
-            return Setpoint(align.to_ned(pose), align.vector_to_ned(velocity), accel)
-        return at
 
     def _hold_for_track(self, track: SegmentTrack) -> PathRow:
         """Off the track by more than max_cross_track_m: stop the setpoint, wait for the
