@@ -1,14 +1,21 @@
 """Measure what the real SITLs do, the behaviour sim-vehicle imitates (docs/simulator.md).
 
-    PYTHONPATH=$PWD python benchmarks/measure_sitl.py ardupilot px4
-    PYTHONPATH=$PWD python benchmarks/measure_sitl.py --stub ardupilot px4   # sim-vehicle
+    PYTHONPATH=$PWD python benchmarks/measure_sitl.py ardupilot px4       # real, stub, ideal
+    PYTHONPATH=$PWD python benchmarks/measure_sitl.py --vehicles stub px4 # sim-vehicle only
+    UAV_SITL_INSTANCE_BASE=6 ... measure_sitl.py   # real ones on instances 6 (ArduPilot), 8 (PX4)
+
+Vehicles (`--vehicles`, comma-separated, default all three): `real` (the SITL of
+../shared/sitl), `stub` (sim-vehicle at its defaults), `ideal` (sim-vehicle --ideal);
+`--seed N` for the stub's wander. Prints one JSON object per vehicle, then a markdown
+table of the hover and tracking numbers side by side (docs/simulator.md holds one).
 
 For each autopilot: boot to armable, the stream rates it sends unasked, the camera
 parameters and the answers to the camera commands with and without a camera, then one
 flight with a plain pymavlink client (not the project's link/): take off to 2 m, hover
 30 s (estimate wander, true wander from the simulator's ground truth, the estimator's own
 accuracy fields), a 2 m step north (rise time, overshoot), a setpoint moving at 1 m/s for
-6 m (lag behind it), land. Prints one JSON object per autopilot. Needs ../shared/sitl.
+6 m (lag behind it), land. The real ones need ../shared/sitl. The camera and no-camera
+runs of one autopilot use one SITL instance, one after the other.
 """
 
 from __future__ import annotations
@@ -119,8 +126,10 @@ def step_stats(probe: Probe, t0: float, t1: float, start_n: float, step_m: float
     """Rise time (10-90 %), overshoot, settle time (within 0.1 m) of a north step."""
     est = local_xyz(probe, t0, t1)
     frac = [(t - t0, (n - start_n) / step_m) for t, n, _, _ in est]
-    t10 = next(t for t, f in frac if f >= 0.1)
-    t90 = next(t for t, f in frac if f >= 0.9)
+    t10 = next((t for t, f in frac if f >= 0.1), None)
+    t90 = next((t for t, f in frac if f >= 0.9), None)
+    if t10 is None or t90 is None:  # never got there (a loaded machine, a stalled link)
+        return {"rise_10_90_s": None, "overshoot_pct": None, "settle_0.1m_s": None}
     peak = max(f for _, f in frac)
     settle = max((t for t, f in frac if abs(f - 1) * abs(step_m) > 0.1), default=0.0)
     return {"rise_10_90_s": round(t90 - t10, 2), "overshoot_pct": round(100 * (peak - 1), 1),
@@ -142,7 +151,7 @@ def fly(probe: Probe) -> dict[str, object]:
     for message_id, hz in ((32, 10), (193, 2), (230, 2), (24, 2), (TRUTH[ap], 10)):
         probe.interval(message_id, hz)
     probe.sim_wait(1.0)
-    for _ in range(90):  # sim-vehicle --like-real: the estimate comes as late as the real one
+    for _ in range(90):  # sim-vehicle --estimate-delay 41: as late as the real one
         if probe.since(probe.boot_ms / 1000.0 - 1.0, "LOCAL_POSITION_NED"):
             break
         probe.sim_wait(1.0)
@@ -181,16 +190,20 @@ def fly(probe: Probe) -> dict[str, object]:
     return result
 
 
-def measure(autopilot: str, slot: int, stub_args: list[str] | None = None
-            ) -> dict[str, object]:
-    """All measurements of one autopilot (camera on), plus the no-camera answers; with
-    stub_args, of sim-vehicle in that flavour started with them instead."""
-    if stub_args is not None:
-        return _measure_on(autopilot, lambda camera: running_stub(
-            autopilot, *stub_args, *([] if camera else ["--no-camera"]), speedup=10.0),
-            {"vehicle": f"sim-vehicle {' '.join(stub_args)}"})
-    return _measure_on(autopilot, lambda camera: running_sitl(
-        autopilot, slot + (1 if camera else 0), camera=camera), {"vehicle": "real SITL"})
+SLOT = {"ardupilot": 0, "px4": 2}
+"""SITL slot of each autopilot (instance = UAV_SITL_INSTANCE_BASE + slot)."""
+
+
+def measure(autopilot: str, vehicle: str, seed: int = 0) -> dict[str, object]:
+    """All measurements of one autopilot (camera on), plus the no-camera answers, on the
+    real SITL (`real`) or sim-vehicle at its defaults (`stub`) or ideal (`ideal`)."""
+    if vehicle == "real":
+        return _measure_on(autopilot, lambda camera: running_sitl(
+            autopilot, SLOT[autopilot], camera=camera), {"vehicle": "real SITL"})
+    stub_args = ["--seed", str(seed)] + (["--ideal"] if vehicle == "ideal" else [])
+    return _measure_on(autopilot, lambda camera: running_stub(
+        autopilot, *stub_args, *([] if camera else ["--no-camera"]), speedup=10.0),
+        {"vehicle": f"sim-vehicle {' '.join(stub_args)}"})
 
 
 def _measure_on(autopilot: str, start, out: dict[str, object]) -> dict[str, object]:
@@ -216,9 +229,54 @@ def _measure_on(autopilot: str, start, out: dict[str, object]) -> dict[str, obje
     return out
 
 
+TABLE_ROWS = (  # (label, phase, keys joined by " / ")
+    ("hover: estimate std n / e / d (m)", "hover", ("est_std_n_m", "est_std_e_m", "est_std_d_m")),
+    ("hover: estimate peak horizontal error (m)", "hover", ("est_max_err_h_m",)),
+    ("hover: estimate speed median / max (m/s)", "hover",
+     ("est_speed_median_m_s", "est_speed_max_m_s")),
+    ("hover: true std n / e (m)", "hover", ("true_std_n_m", "true_std_e_m")),
+    ("hover: estimate minus truth, rms horizontal (m)", "hover", ("est_minus_true_rms_h_m",)),
+    ("PX4 pos_horiz_accuracy (m)", "hover", ("px4_pos_horiz_accuracy_median_m",)),
+    ("2 m step: rise 10-90 % (s) / overshoot (%) / settle 0.1 m (s)", "step_2m",
+     ("rise_10_90_s", "overshoot_pct", "settle_0.1m_s")),
+    ("1 m/s ramp: lag (m) / (s)", "ramp_1m_s", ("lag_m_median", "lag_s")),
+)
+
+
+def table(results: list[dict[str, object]]) -> str:
+    """The hover and tracking numbers of every measured vehicle, one column each."""
+    heads = [f"{r['autopilot']}: {r['vehicle']}" for r in results]
+    lines = ["| | " + " | ".join(heads) + " |", "|---" * (len(heads) + 1) + "|"]
+    for label, phase, keys in TABLE_ROWS:
+        cells = []
+        for r in results:
+            got = r.get(phase, {})
+            values = [got.get(k) for k in keys] if isinstance(got, dict) else []
+            cells.append(" / ".join("-" if v is None else f"{v:g}" for v in values))
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str]) -> None:
+    """Measure each autopilot on each vehicle asked for; JSON lines, then the table."""
+    vehicles = ["real", "stub", "ideal"]
+    seed = 0
+    names = []
+    args = iter(argv)
+    for a in args:
+        if a == "--vehicles":
+            vehicles = next(args).split(",")
+        elif a == "--seed":
+            seed = int(next(args))
+        else:
+            names.append(a)
+    results = []
+    for name in names or ["ardupilot", "px4"]:
+        for vehicle in vehicles:
+            results.append(measure(name, vehicle, seed))
+            print(json.dumps(results[-1]), flush=True)
+    print(table(results))
+
+
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    stub = ["--like-real"] if "--stub" in args else None
-    names = [a for a in args if not a.startswith("--")] or ["ardupilot", "px4"]
-    for i, name in enumerate(names):
-        print(json.dumps(measure(name, 2 * i, stub)), flush=True)
+    main(sys.argv[1:])

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from sim.autopilot import Window
 from sim.commands import VehicleAbort
-from sim.config import Home, SimConfigError, VehicleLimits, load_config
+from sim.config import IDEAL, REALISM, Home, SimConfigError, VehicleLimits, load_config
 from sim.signing import KeyFileError, make_key, read_key
 from sim.transport import LinkFaults, LinkSpecError, parse_link
 
@@ -73,20 +73,6 @@ def _response(text: str) -> tuple[float, float]:
     return value
 
 
-REAL_HOVER: dict[str, dict[str, object]] = {
-    "px4": {"hover_wander": 0.22, "estimate_error": 0.2, "position_noise": 0.02,
-            "response": (1.2, 0.45), "gps_early": 0.0, "estimate_delay": None,
-            "px4_camera": "trigger"},
-    "ardupilot": {"hover_wander": 0.005, "estimate_error": 0.005, "position_noise": 0.002,
-                  "response": (2.0, 0.55), "gps_early": 31.0, "estimate_delay": 41.0,
-                  "px4_camera": None},
-}
-"""--like-real: what the real SITLs showed (docs/simulator.md, "real autopilots vs the
-stub"). PX4 SIH: hover wander 0.14-0.43 m, estimate 0.29 m rms off the truth, step
-overshoot 12 %, ramp lag 1.4 s. ArduPilot SITL: a few mm in hover, overshoot 5 %, ramp lag
-1.2 s, SYS_STATUS GPS healthy 31 s before the EKF has a position, armable 41 s after boot."""
-
-
 def _window(text: str) -> Window:
     start, sep, duration = text.partition(":")
     if not sep:
@@ -118,24 +104,29 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--state-log-rate", type=_non_negative, default=10.0, metavar="HZ",
                    help="state records per simulated second (default %(default)s)")
     g.add_argument("--position-noise", type=_non_negative, metavar="M",
-                   help="white noise on every reported position, std (default 0)")
-    r = p.add_argument_group("imitating the real autopilots (docs/simulator.md)")
+                   help="white noise on every reported position, std (default PX4 0.02, "
+                        "ArduPilot 0.002)")
+    r = p.add_argument_group(
+        "imitating the real autopilots (docs/simulator.md); defaults: as the flavour's real "
+        "SITL (PX4 SIH / ArduPilot), --ideal: all off")
+    r.add_argument("--ideal", action="store_true",
+                   help="an ideal vehicle: still hover, exact estimate, 0.15 s first-order "
+                        "lag, estimate sources agree at boot (for tests that need exact "
+                        "poses); the flags below override single values")
     r.add_argument("--like-real", action="store_true",
-                   help="hover wander, estimate error, controller response and boot-time "
-                        "estimate disagreement as measured on the flavour's real SITL; the "
-                        "flags below override single values")
+                   help="accepted for older scripts: the realistic behaviour is the default")
     r.add_argument("--hover-wander", type=_non_negative, metavar="M",
                    help="the vehicle wanders in hover and its estimate sees it: std per "
-                        "horizontal axis (default 0)")
+                        "horizontal axis (default PX4 0.22, ArduPilot 0.005)")
     r.add_argument("--estimate-error", type=_non_negative, metavar="M",
                    help="the estimate is wrong by a slowly varying error the vehicle flies: "
-                        "std per horizontal axis (default 0)")
+                        "std per horizontal axis (default PX4 0.2, ArduPilot 0.005)")
     r.add_argument("--response", type=_response, metavar="WN:ZETA",
                    help="second-order position-controller response, natural frequency "
-                        "(rad/s) and damping (default: a 0.15 s first-order lag)")
+                        "(rad/s) and damping (default PX4 1.2:0.45, ArduPilot 2.0:0.55)")
     r.add_argument("--gps-early", type=_non_negative, metavar="S",
                    help="ArduPilot: SYS_STATUS calls GPS healthy S s before EKF_STATUS_REPORT "
-                        "has a position (default 0)")
+                        "has a position (default 3)")
     r.add_argument("--no-camera", action="store_true",
                    help="factory parameters, no camera: answer camera commands as the real "
                         "autopilot then does (PX4 TRIG_MODE 0, ArduPilot CAM1_TYPE 0)")
@@ -144,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "camera trigger on the autopilot (TRIG_MODE 4, as the real SITL)")
     g.add_argument("--estimate-delay", type=_non_negative, metavar="S",
                    help="position estimate (and arming) ready this long after boot "
-                        "(default %(default)s)")
+                        "(default 5; the real ArduPilot SITL: 41)")
     g.add_argument("--failsafe-land-after", type=_non_negative, default=10.0, metavar="S",
                    help="PX4: land after this long in failsafe Hold (default %(default)s)")
     g.add_argument("--ardupilot-nan", choices=("reject", "abort"), default="reject",
@@ -196,22 +187,20 @@ def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for -
     if args.require_signing and args.signing_key is None:
         raise UsageError("--require-signing needs --signing-key FILE")
     key = read_key(args.signing_key) if args.signing_key is not None else None
-    real = REAL_HOVER[args.autopilot] if args.like_real else {}
+    real = IDEAL if args.ideal else REALISM[args.autopilot]
 
     def pick(name: str, default: object) -> object:
         given = getattr(args, name)
-        if given is not None:
-            return given
-        preset = real.get(name)
-        return default if preset is None else preset
+        return default if given is None else given
 
-    hover = HoverModel(pick("hover_wander", 0.0), pick("estimate_error", 0.0),
-                       pick("position_noise", 0.0))
+    hover = HoverModel(pick("hover_wander", real.hover_wander_m),
+                       pick("estimate_error", real.estimate_error_m),
+                       pick("position_noise", real.position_noise_m))
     return SimOptions(
         link=link, flavour=args.autopilot, speedup=args.speedup, seed=args.seed, limits=limits,
         home=home, state_log=args.state_log, state_log_rate_hz=args.state_log_rate,
-        hover=hover, response=pick("response", None), camera=not args.no_camera,
-        gps_early_s=pick("gps_early", 0.0),
+        hover=hover, response=pick("response", real.response), camera=not args.no_camera,
+        gps_early_s=min(pick("gps_early", real.gps_early_s), pick("estimate_delay", 5.0)),
         px4_trigger=pick("px4_camera", "component") == "trigger",
         estimate_ready_s=pick("estimate_delay", 5.0),
         failsafe_land_after_s=args.failsafe_land_after, nan_policy=args.ardupilot_nan,

@@ -28,6 +28,38 @@ class VehicleLimits:
 
 
 @dataclass(frozen=True, slots=True)
+class Realism:
+    """How the vehicle departs from an ideal one, as its flavour's real SITL does.
+
+    Sizes are standard deviations per horizontal axis (sim/estimate.py); `response` is the
+    position controller's second-order (natural frequency rad/s, damping ratio), None the
+    ideal 0.15 s first-order lag; `gps_early_s`: ArduPilot's SYS_STATUS calls GPS healthy
+    this long before EKF_STATUS_REPORT has a position."""
+
+    hover_wander_m: float = 0.0
+    estimate_error_m: float = 0.0
+    position_noise_m: float = 0.0
+    response: tuple[float, float] | None = None
+    gps_early_s: float = 0.0
+
+
+IDEAL = Realism()
+"""`sim-vehicle --ideal`: still hover, exact estimate, 0.15 s lag, sources agree."""
+
+REALISM = {
+    "px4": Realism(0.22, 0.2, 0.02, (1.2, 0.45)),
+    "ardupilot": Realism(0.005, 0.005, 0.002, (2.0, 0.55), gps_early_s=3.0),
+}
+"""sim-vehicle's defaults, from the real SITLs (benchmarks/measure_sitl.py; docs/simulator.md,
+"Real autopilots vs the stub"). PX4 SIH in hold: estimate std 0.14-0.43 m per axis, truth
+0.2-0.7 m, estimate 0.21-0.29 m rms off the truth, step overshoot 8-12 %, ramp lag 1.4 s.
+ArduPilot SITL: a few mm in hover, overshoot 5 %, ramp lag 1.2 s; its SYS_STATUS calls GPS
+healthy 31 s before the EKF has a position (armable at 41 s): the stub keeps that
+disagreement within its own 5 s boot (`--estimate-delay 41 --gps-early 31` for the real
+lengths)."""
+
+
+@dataclass(frozen=True, slots=True)
 class Home:
     """Take-off point: origin of LOCAL_NED and HOME_POSITION."""
 

@@ -55,9 +55,13 @@ def fly(tmp_path: Path, *args: str, config: Path | None = None, timeout_s: float
     return done, log_dir
 
 
-def dry(*faults: str, speedup: float = SPEEDUP, seed: int = 1) -> list[str]:
-    """``--dry-run`` arguments with a seed and the given fault flags."""
-    return ["--dry-run", "--speedup", f"{speedup:g}", "--seed", str(seed), *faults]
+def dry(*faults: str, speedup: float = SPEEDUP, seed: int = 1, ideal: bool = False
+        ) -> list[str]:
+    """``--dry-run`` arguments with a seed and the given fault flags; ``ideal``: the
+    simulator hovers still with an exact estimate (sim-vehicle ``--ideal``; its default
+    hovers as the real autopilot of its flavour does)."""
+    return ["--dry-run", "--speedup", f"{speedup:g}", "--seed", str(seed), *faults,
+            *(["--sim-arg=--ideal"] if ideal else [])]
 
 
 def sim_cmd(port: int, state_log: Path, *args: str, speedup: float = SPEEDUP,

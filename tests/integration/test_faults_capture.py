@@ -40,10 +40,15 @@ def _planned_ned(row_index: int):
 
 def test_camera_that_always_fails_is_retried_at_the_pose_then_missing(tmp_path: Path):
     """Every shot fails (p = 1: failed or confirmation lost). Failed shots are retried at
-    the same pose; a lost confirmation is recovered by index, never re-shot."""
+    the same pose; a lost confirmation is recovered by index, never re-shot.
+
+    An ideal vehicle (--ideal): "the same pose" is judged on the true pose within
+    SAME_POSE_M, which a wandering hover (0.3 m on the PX4 flavour) would blur; the test
+    is about the camera's faults, not the hover."""
     config = vehicle_config(tmp_path, capture_retries=2, on_missing_capture="continue",
                             capture_passes=0)  # in-place retries only (second chances: below)
-    done, log_dir = fly(tmp_path, *dry("--camera-fail", "1.0", seed=5), config=config)
+    done, log_dir = fly(tmp_path, *dry("--camera-fail", "1.0", seed=5, ideal=True),
+                        config=config)
     records = flight_records(log_dir)
     sim = sim_log(log_dir)
     shots = [r for r in sim if r["kind"] == "capture"]
@@ -101,13 +106,18 @@ def test_missing_capture_continues_or_aborts_per_config(tmp_path: Path):
 def test_missing_captures_get_a_second_chance_before_home(tmp_path: Path):
     """No retries at the pose, half the shots failing: what is still missing after the
     rows is flown to again along the path and retaken; a row is logged captured once,
-    and the camera holds one image per logged capture."""
+    and the camera holds one image per logged capture.
+
+    An ideal vehicle (--ideal): the two runs must draw the same seeded camera faults for
+    the same shots, so the first pass must miss the same rows in both; a wandering hover
+    changes the timing of each run differently."""
     outcomes = {}
     for passes in (0, 2):
         sub = tmp_path / f"passes{passes}"
         sub.mkdir()
         config = vehicle_config(sub, capture_retries=0, capture_passes=passes)
-        done, log_dir = fly(sub, *dry("--camera-fail", "0.5", seed=1), config=config)
+        done, log_dir = fly(sub, *dry("--camera-fail", "0.5", seed=1, ideal=True),
+                            config=config)
         records = flight_records(log_dir)
         sim = sim_log(log_dir)
         assert_no_image_twice(sim, records)

@@ -214,5 +214,7 @@ def test_rogue_vehicle_and_spoofer_elsewhere_change_nothing(tmp_path: Path):
     assert_each_capture_once(records)
     assert_no_image_twice(sim_records, records)  # no fake confirmation counted
     for capture in logged_captures(records):
-        assert capture["position_error_m"] < 0.2, "the spoofed position was not believed"
+        # the real vehicle's hover error (within the capture's tolerance), not 40 m
+        assert capture["position_error_m"] <= capture["tolerance_m"], \
+            "the spoofed position was not believed"
     assert_landed_disarmed(sim_records)

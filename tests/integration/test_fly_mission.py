@@ -1,7 +1,10 @@
 """fly-mission end to end against the real sim-vehicle process on loopback.
 
 Every assertion about where the vehicle was is made on the simulator's own state log
-(``sim_state.jsonl``, the true pose), not on what the client believed.
+(``sim_state.jsonl``: the true pose, and the estimate the vehicle reported), not on what
+the client believed. sim-vehicle hovers as the real autopilots do by default (PX4: the
+estimate wanders 0.2-0.4 m), so captures are checked against what the capture policy
+promises, not against an ideal.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import yaml
 
 from mission.frames import Alignment, CloudPose, wrap_pi
 from mission.path import read_path_csv
+from sim.estimate import HoverModel
 from tests.integration.conftest import free_udp_port, read_jsonl
 
 pytestmark = pytest.mark.integration
@@ -25,9 +29,15 @@ ROOT = Path(__file__).resolve().parents[2]
 SMALL_PATH = Path(__file__).parent / "data" / "small_path.csv"
 VEHICLE_YAML = ROOT / "configs" / "vehicle.yaml"
 SPEEDUP = 20
-POSITION_TOLERANCE_M = 0.2
+POSITION_TOLERANCE_M = 0.2  # an ideal stub (--ideal): the truth is where the client saw it
 YAW_TOLERANCE_RAD = math.radians(3.0)
 SPEED_TOLERANCE_M_S = 0.1
+LATENCY_SLACK_M = 0.05
+"""The estimate moves on between the sample the client chose and the exposure (its score
+allows for capture_latency_s of it)."""
+ESTIMATE_SIGMAS = 3.0
+HOVER_SPEED_M_S = 0.7
+"""Hover is never still: PX4 SIH's estimate peaks at 0.46-0.70 m/s (docs/simulator.md)."""
 
 
 def _vehicle_config(tmp_path: Path, **changes: object) -> Path:
@@ -51,31 +61,57 @@ def _nearest_state(states: list[dict], t_s: float) -> dict:
     return min(states, key=lambda r: abs(r["t_s"] - t_s))
 
 
+def _hover_accuracy_m(sim: list[dict]) -> float:
+    """The stub's estimator accuracy (its 2-D rms error, as ESTIMATOR_STATUS reports it)."""
+    start = next(r for r in sim if r["kind"] == "start")
+    return HoverModel(start["hover_wander_m"], start["estimate_error_m"],
+                      start["position_noise_m"]).accuracy_m
+
+
 def _assert_captures_on_pose(log_dir: Path, path_csv: Path = SMALL_PATH) -> None:
-    """Every planned capture confirmed once, at the planned pose, at rest (sim's truth)."""
+    """Every planned capture confirmed once, as the capture policy promises, judged from
+    the simulator's own log: the vehicle's estimate at the exposure within the capture's
+    tolerance (path.csv's tolerance_m, else capture_tolerance_m), the TRUE pose within
+    that plus the estimator's own error (ESTIMATE_SIGMAS x its accuracy: no client can see
+    it), the heading within 3 degrees, at hover speed. On an ideal stub (--ideal: no
+    wander, exact estimate) the truth is within 0.2 m and slower than 0.1 m/s."""
     path = read_path_csv(path_csv)
     vehicle = yaml.safe_load(VEHICLE_YAML.read_text())
     align = Alignment.for_path(path.rows[0].position_m, vehicle["takeoff_height_m"], None,
                                math.radians(vehicle["heading_deg"]))
     records = read_jsonl(log_dir / "flight.jsonl")
-    captures = [r for r in records if r["event"] == "capture"]
-    assert [c["row"] for c in captures] == list(path.captures)
+    captures = {r["image_index"]: r for r in records if r["event"] == "capture"}
+    assert sorted(c["row"] for c in captures.values()) == sorted(path.captures)
     sim = read_jsonl(log_dir / "sim_state.jsonl")
     shots = [r for r in sim if r["kind"] == "capture" and r["result"] == 1]
     states = [r for r in sim if r["kind"] == "state"]
     assert len(shots) == len(path.captures), "the camera took exactly one image per capture"
-    for row_index, shot in zip(path.captures, shots, strict=True):
+    accuracy_m = _hover_accuracy_m(sim)
+    ideal = accuracy_m == 0.0 and next(r for r in sim if r["kind"] == "start")[
+        "hover_wander_m"] == 0.0
+    for shot in shots:
+        row_index = captures[shot["image_index"]]["row"]
         row = path.rows[row_index]
         want = align.to_ned(CloudPose(row.x_m, row.y_m, row.z_m, row.yaw_rad))
-        error_m = math.dist((shot["north_m"], shot["east_m"], shot["down_m"]),
-                            (want.north_m, want.east_m, want.down_m))
+        planned = (want.north_m, want.east_m, want.down_m)
+        error_m = math.dist((shot["north_m"], shot["east_m"], shot["down_m"]), planned)
+        est_error_m = math.dist((shot["est_north_m"], shot["est_east_m"], shot["est_down_m"]),
+                                planned)
+        tolerance_m = row.tolerance_m or vehicle["capture_tolerance_m"]
         yaw_error = abs(wrap_pi(shot["yaw_rad"] - want.yaw_rad))
         state = _nearest_state(states, shot["t_s"])
         speed = math.sqrt(state["v_north_m_s"] ** 2 + state["v_east_m_s"] ** 2
                           + state["v_down_m_s"] ** 2)
-        assert error_m < POSITION_TOLERANCE_M, f"row {row_index}: {error_m:.3f} m off"
+        if ideal:
+            assert error_m < POSITION_TOLERANCE_M, f"row {row_index}: {error_m:.3f} m off"
+            assert speed < SPEED_TOLERANCE_M_S, f"row {row_index}: moving at {speed:.3f} m/s"
+        else:
+            assert est_error_m < tolerance_m + LATENCY_SLACK_M, (
+                f"row {row_index}: estimate {est_error_m:.3f} m off (tolerance {tolerance_m})")
+            assert error_m < tolerance_m + ESTIMATE_SIGMAS * accuracy_m, (
+                f"row {row_index}: {error_m:.3f} m off, estimator accuracy {accuracy_m:.2f}")
+            assert speed < HOVER_SPEED_M_S, f"row {row_index}: moving at {speed:.3f} m/s"
         assert yaw_error < YAW_TOLERANCE_RAD, f"row {row_index}: {math.degrees(yaw_error):.2f} deg"
-        assert speed < SPEED_TOLERANCE_M_S, f"row {row_index}: moving at {speed:.3f} m/s"
     last = states[-1]
     assert not last["armed"] and last["on_ground"], "the vehicle ends landed and disarmed"
 
@@ -141,8 +177,12 @@ def test_denied_commands_leave_the_vehicle_landed(tmp_path: Path):
 
 
 def test_link_outage_resumes_without_losing_or_repeating_a_capture(tmp_path: Path):
+    # --ideal: the outage must fall between two captures at a known time. With hover
+    # wander (the default) captures wait for their best moment and drift in time, and an
+    # outage over a capture's confirmation is the race of docs/reliability.md; an outage
+    # during the take-off (the wandering take-off ends at about 28 s) ends "incomplete".
     done, log_dir = _fly(tmp_path, "--dry-run", "--speedup", str(SPEEDUP), "--outage", "20:3",
-                         "--sim-arg=--state-log-rate=50")
+                         "--sim-arg=--state-log-rate=50", "--sim-arg=--ideal")
     assert done.returncode == 0, done.stderr
     events = [r["event"] for r in read_jsonl(log_dir / "flight.jsonl")]
     assert "link_lost" in events and "control_regained" in events

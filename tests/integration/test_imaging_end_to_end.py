@@ -55,8 +55,11 @@ def flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
     rows += [f"9.5,{Y_M},3.0,-1.570796,0,0"]
     (base / "path.csv").write_text("\n".join(rows) + "\n")
     _plan_json(base / "plan.json")
+    # An ideal vehicle (--ideal): this tests rendering and registration against known
+    # overlaps; with PX4-like hover the logged poses (the estimate) are 0.3 m off the true
+    # ones and some photographs were placed by pose, not by features (docs/simulator.md).
     done = _run("link.cli", str(base / "path.csv"), "--config", str(DEMO), "--dry-run",
-                "--speedup", "20", "--log-dir", str(base / "flight"))
+                "--speedup", "20", "--log-dir", str(base / "flight"), "--sim-arg=--ideal")
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     done = _run("imaging.render_cli", str(base / "flight"), "--config", str(DEMO),
                 "--scale", SCALE)

@@ -212,9 +212,12 @@ def test_mavsdk_flies_the_mission_through_a_10_s_outage(tmp_path: Path, demo,
     log = tmp_path / "state.jsonl"
     port = free_udp_port()
     # The outage starts 12 s (simulated) after boot, in the middle of the captures.
+    # --ideal: the mission engine's poses are checked to POSITION_TOLERANCE_M on the truth;
+    # with PX4-like wander its engine (as PX4's, NAV_ACC_RAD) waits for the estimate to
+    # wander into the acceptance radius and shoots wherever the hold has drifted to.
     args = ["--link", f"udpout:127.0.0.1:{port}", "--speedup", str(SPEEDUP),
             "--estimate-delay", "1", "--autopilot", autopilot, "--state-log", str(log),
-            "--state-log-rate", "20", "--outage", "14:10"]
+            "--state-log-rate", "20", "--outage", "14:10", "--ideal"]
     with start_sim(args):
         drone, system = _connect(port)
         try:

@@ -74,7 +74,9 @@ def test_arming_is_refused_until_the_position_estimate_is_ready(tmp_path: Path) 
 
 
 def test_nan_takeoff_uses_mis_takeoff_alt_and_offboard_needs_a_stream(tmp_path: Path) -> None:
-    with px4_sim(tmp_path) as (gcs, log):
+    # --ideal: the take-off height (MIS_TAKEOFF_ALT) is told to 0.2 m on the estimate,
+    # which wanders 0.3 m on the default PX4 flavour
+    with px4_sim(tmp_path, "--ideal") as (gcs, log):
         gcs.m.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 3.0, M.MAV_PARAM_TYPE_REAL32)
         echo = gcs.recv("PARAM_VALUE", 2.0, lambda m: m.param_id == "MIS_TAKEOFF_ALT")
         assert echo is not None and echo.param_value == pytest.approx(3.0)
@@ -95,7 +97,9 @@ def test_nan_takeoff_uses_mis_takeoff_alt_and_offboard_needs_a_stream(tmp_path: 
 
 
 def test_offboard_loss_holds_then_lands_and_disarms(tmp_path: Path) -> None:
-    with px4_sim(tmp_path, "--failsafe-land-after", "3") as (gcs, log):
+    # --ideal: reaching the setpoint and holding the height are told to 0.2 m, below the
+    # default PX4 flavour's hover wander
+    with px4_sim(tmp_path, "--failsafe-land-after", "3", "--ideal") as (gcs, log):
         time.sleep(gcs.wall_s(1.0))
         _arm_and_take_off(gcs)
         gcs.start_setpoints(0.0, 1.0, -2.5, 0.0)
@@ -141,7 +145,9 @@ def test_repeated_commands_are_acked_but_run_once(tmp_path: Path) -> None:
 
 
 def test_camera_sequence_numbers_never_take_a_second_photo(tmp_path: Path) -> None:
-    with px4_sim(tmp_path) as (gcs, log):
+    # --ideal: a repeat is told from a new photo by its position too (home, to 1e-7 deg);
+    # the default PX4 flavour's estimate wanders on the ground as in the air
+    with px4_sim(tmp_path, "--ideal") as (gcs, log):
         cam_hb = gcs.recv("HEARTBEAT", 3.0, lambda m: m.get_srcComponent() == 100)
         assert cam_hb is not None and cam_hb.type == M.MAV_TYPE_CAMERA
         indices = []

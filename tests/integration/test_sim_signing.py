@@ -48,9 +48,10 @@ def test_unsigned_forged_and_replayed_packets_change_nothing(tmp_path: Path) -> 
     key = os.urandom(32)
     key_file.write_bytes(key)
     log = tmp_path / "state.jsonl"
+    # --ideal: which setpoint the vehicle obeyed is told by its position to 0.3 m
     args = ["--link", f"udpin:127.0.0.1:{port}", "--speedup", str(SPEEDUP),
             "--estimate-delay", "1", "--state-log", str(log), "--signing-key", str(key_file),
-            "--require-signing"]
+            "--require-signing", "--ideal"]
     with start_sim(args):
         gcs = Gcs(port, speedup=SPEEDUP, mode="udpout")
         attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -151,54 +151,6 @@ def test_mission_every_capture_confirmed_on_the_real_autopilot(sitl: Sitl, sitl_
     _assert_landed(log_dir)
 
 
-MILESTONES = frozenset({"connected", "camera", "preflight_ok", "armed", "takeoff_done",
-                        "waypoint", "capture", "land", "disarmed", "landed", "session_end"})
-"""The flight log's events that make its shape; estimate, mode and text events differ in
-number between vehicles by nature."""
-
-
-def _shape(records: list[dict]) -> list[str]:
-    """The flight's milestones in order, each run of one kind (a row of captures) once.
-
-    "landed" and "disarmed" come from two messages (EXTENDED_SYS_STATE, HEARTBEAT) that
-    change within one update of each other at touch-down; which the client hears first
-    is timing (seen both ways on ArduPilot SITL), so that pair counts in one order."""
-    kinds = [r["event"] for r in records if r["event"] in MILESTONES]
-    shape = [k for i, k in enumerate(kinds) if i == 0 or kinds[i - 1] != k]
-    for i in range(len(shape) - 1):
-        if shape[i:i + 2] == ["disarmed", "landed"]:
-            shape[i:i + 2] = ["landed", "disarmed"]
-    return shape
-
-
-def test_stub_flies_the_mission_as_the_real_autopilot_does(sitl: Sitl, sitl_flight,
-                                                           tmp_path: Path):
-    """The same mission against sim-vehicle --like-real (same flavour, same config): the
-    same outcome, the same log shape, the same confirmation messages and image numbering.
-
-    Real hover is random: either vehicle may miss a capture at first and retake it as a
-    second chance before home, so captures are compared as the set of rows each took, and
-    the numbering by its first index (the autopilot's) and its order (one up per image)."""
-    real, real_dir = sitl_flight
-    stub_dir = tmp_path / "stub"
-    stub = subprocess.run(
-        fly_cmd(stub_dir, "--dry-run", "--autopilot", sitl.autopilot, "--speedup", "20",
-                "--sim-arg=--like-real",
-                config=VEHICLE_YAML, path=SITL_PATH),
-        cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert stub.returncode == real.returncode == 0, stub.stdout[-2000:] + stub.stderr[-2000:]
-    real_records, stub_records = flight_records(real_dir), flight_records(stub_dir)
-    assert _shape(stub_records) == _shape(real_records)
-    real_caps, stub_caps = logged_captures(real_records), logged_captures(stub_records)
-    assert sorted(c["row"] for c in stub_caps) == sorted(c["row"] for c in real_caps)
-    assert {c["confirmation"] for c in stub_caps} == {c["confirmation"] for c in real_caps}
-    for caps in (real_caps, stub_caps):
-        indices = [c["image_index"] for c in caps]
-        assert indices == sorted(indices) and len(set(indices)) == len(indices), indices
-    assert stub_caps[0]["image_index"] == real_caps[0]["image_index"]
-    assert real_records[-1]["outcome"] == stub_records[-1]["outcome"]
-
-
 def test_ctrl_c_mid_mission_lands(sitl: Sitl, tmp_path: Path):
     log_dir = tmp_path / "log"
     client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=VEHICLE_YAML,

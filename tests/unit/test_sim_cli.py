@@ -55,3 +55,36 @@ def test_help_ends_with_an_example(capsys: pytest.CaptureFixture[str]) -> None:
     assert exc.value.code == 0
     out = capsys.readouterr().out
     assert "example:" in out and out.rstrip().splitlines()[-1].strip().startswith("sim-vehicle")
+
+
+def _resolved(*argv: str):
+    from sim.cli import _options, build_parser
+
+    return _options(build_parser().parse_args(list(argv)))
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_default_vehicle_is_the_real_one_and_ideal_turns_it_all_off(autopilot: str) -> None:
+    from sim.config import REALISM
+
+    real = REALISM[autopilot]
+    got = _resolved("--autopilot", autopilot)
+    assert (got.hover.wander_m, got.hover.error_m, got.hover.noise_m) == (
+        real.hover_wander_m, real.estimate_error_m, real.position_noise_m)
+    assert got.response == real.response and got.response is not None
+    assert got.gps_early_s == (3.0 if autopilot == "ardupilot" else 0.0)
+    assert _resolved("--autopilot", autopilot, "--like-real") == got, "a no-op alias"
+    ideal = _resolved("--autopilot", autopilot, "--ideal")
+    assert (ideal.hover.wander_m, ideal.hover.error_m, ideal.hover.noise_m) == (0.0, 0.0, 0.0)
+    assert ideal.response is None and ideal.gps_early_s == 0.0
+    assert ideal.camera and ideal.estimate_ready_s == got.estimate_ready_s == 5.0
+
+
+def test_single_flags_override_the_defaults_and_ideal() -> None:
+    got = _resolved("--ideal", "--hover-wander", "0.1", "--response", "3:0.7")
+    assert got.hover.wander_m == 0.1 and got.hover.error_m == 0.0
+    assert got.response == (3.0, 0.7)
+    early = _resolved("--autopilot", "ardupilot", "--estimate-delay", "2")
+    assert early.gps_early_s == 2.0, "GPS cannot be healthy before boot"
+    assert _resolved("--autopilot", "ardupilot", "--estimate-delay", "41",
+                     "--gps-early", "31").gps_early_s == 31.0

@@ -71,8 +71,8 @@ def _step_and_ramp(response):
 
 @pytest.mark.parametrize(("response", "overshoot", "lag_s"), [
     (None, 0.0, 0.8),            # 0.15 s first-order lag + 1/1.5 s approach gain, no overshoot
-    ((1.2, 0.45), 0.137, 1.38),  # --like-real PX4 (SIH: 8-12 %, 1.4-1.5 s)
-    ((2.0, 0.55), 0.055, 1.20),  # --like-real ArduPilot (SITL: 5 %, 1.2 s)
+    ((1.2, 0.45), 0.137, 1.38),  # default PX4 (SIH: 8-12 %, 1.4-1.5 s)
+    ((2.0, 0.55), 0.055, 1.20),  # default ArduPilot (SITL: 5 %, 1.2 s)
 ])
 def test_controller_response_overshoot_and_ramp_lag(response, overshoot, lag_s):
     got_overshoot, got_lag = _step_and_ramp(response)
