@@ -20,7 +20,7 @@ demo: setup
 	$(BIN)/plan-mission --config configs/demo.yaml --out out/plan --plot
 	$(BIN)/check-mission out/plan/path.csv --config configs/demo.yaml --cloud out/scene/church.ply \
 	    --box 7.8 -0.45 2.3 16.2 -0.15 11.7 0
-	$(BIN)/fly-mission out/plan/path.csv --config configs/demo.yaml --dry-run --speedup $(SPEEDUP) --log-dir out/flight --plot
+	$(BIN)/fly-mission out/plan/path.csv --config configs/demo.yaml --dry-run --autopilot ardupilot --speedup $(SPEEDUP) --log-dir out/flight --plot
 	$(BIN)/render-images out/flight --config configs/demo.yaml
 	$(BIN)/stitch-mosaic out/flight/images --plan out/plan/plan.json --flight out/flight/flight.jsonl -o out/mosaic
 
