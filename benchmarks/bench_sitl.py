@@ -4,10 +4,11 @@
 
 Flies PATH with fly-mission (defaults of the config) on: the real ArduPilot SITL, the real
 PX4 SIH (../shared/sitl, via tests/integration/sitl.py), and sim-vehicle in both flavours
-with `--like-real` and ideal. Prints one JSON line per vehicle: captures confirmed,
-capture pose error (the client's, on the vehicle's estimate; sim-vehicle also the TRUE
-error from its state log), cross-track (client's per-segment maxima, on the estimate),
-flight time (vehicle clock), wall time and client CPU. Docs: docs/benchmarks.md.
+at its defaults (as the real autopilots) and `--ideal`. Prints one JSON line per
+vehicle: captures confirmed, capture pose error (the client's, on the vehicle's
+estimate; sim-vehicle also the TRUE error from its state log), cross-track (client's
+per-segment maxima, on the estimate), flight time (vehicle clock), wall time and client
+CPU. Docs: docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -108,11 +109,11 @@ def main(argv: list[str]) -> None:
             print(json.dumps(_summary(name, log_dir, code, wall, path_csv, config, False)),
                   flush=True)
         for autopilot in ("ardupilot", "px4"):
-            for extra in (["--sim-arg=--like-real"], []):
+            for extra in ([], ["--sim-arg=--ideal"]):
                 log_dir = Path(tmp) / f"stub-{autopilot}-{len(extra)}"
                 code, wall = fly(path_csv, config, log_dir, "--dry-run", "--autopilot",
                                  autopilot, "--speedup", str(STUB_SPEEDUP), *extra)
-                name = f"sim-vehicle {autopilot} {'--like-real' if extra else 'ideal'}"
+                name = f"sim-vehicle {autopilot} {'--ideal' if extra else 'default'}"
                 print(json.dumps(_summary(name, log_dir, code, wall, path_csv, config, True)),
                       flush=True)
 

@@ -10,7 +10,7 @@ own state log.
 the real ArduPilot SITL). The PX4 flavour flies an ideal vehicle here (--ideal): at its
 defaults it hovers as PX4 SIH (0.2-0.4 m of GNSS wander), which misses some of the demo's
 tightest captures (tolerances from 0.15 m) in 8 s windows and holds for cross-track on
-most segments: 39 of 40 in 866 simulated s, where the ideal vehicle takes 40 in about 200
+most segments: 39 of 40 in 866 simulated s, where the ideal vehicle takes 40 in 183
 (docs/simulator.md, "The demo on the default stub").
 """
 

@@ -75,8 +75,9 @@ MISSION_SLOT = {"ardupilot": 4, "px4": 6}  # the camera answers' SITLs are stopp
 STUB_SPEEDUP = 20
 SAME_ORDER = 3.0
 """"The same order of magnitude": within this factor either way. The stub is one seeded
-draw of a random hover, the real one another; an ideal stub flying like PX4 SIH is off by
-4-6x in the statistics below (docs/simulator.md, "Stub vs SITL: one mission")."""
+draw of a random hover, the real one another (stub/real seen: 0.65-1.7). An ideal stub
+(--ideal) is caught against PX4 SIH: capture error max 0.05 (its floor) vs 0.26 m,
+cross-track 0.05 vs 0.46 m (docs/simulator.md, "Stub vs SITL: one mission")."""
 FLOOR_M = 0.05
 """Below this, errors count as this: half of settle_position_m, under which the capture
 policy takes a photograph at once on either vehicle, so smaller differences mean nothing."""
