@@ -6,32 +6,39 @@ for CAMERA_IMAGE_CAPTURED with capture_result 1 and an ``image_index`` at or abo
 index the new image must get (older indices are someone else's, or an earlier
 session's, and never confirm this capture).
 
-Idempotent across lost confirmations, lost acks and reconnects (issue 6):
+Idempotent across lost confirmations, lost acks and reconnects (issues 6 and 9):
 
 - The sequence number belongs to the *capture*, not to the send: every retry of a
   capture whose outcome is unknown (no ack, no confirmation, link lost, the client
   resumed at the same row after an outage) sends the same number, so a camera that
   honours it (the spec; our simulator) answers with the confirmation of the photo it
-  already took instead of taking a second one. Only a photo the camera *reported* as
-  failed gets a new number.
-- Before re-triggering, the image the camera would have taken is asked for by index
-  (``REQUEST_MESSAGE(263, index)``); the index comes from CAMERA_CAPTURE_STATUS's
-  ``image_count`` read when the camera is found, then from each confirmation.
+  already took instead of taking a second one.
+- A trigger without a confirmation is *settled* before anything else is decided: the
+  commander may have resent it just before its ack came, so the client waits one
+  command timeout after the last possible send, then reads the camera's image count
+  again (CAMERA_CAPTURE_STATUS ``image_count``; the request goes out after every send
+  of the trigger). A grown count is this capture's image, whose confirmation is asked
+  for again (REQUEST_MESSAGE 263 by index; ArduPilot: 180, its last CAMERA_FEEDBACK)
+  and else taken on the count's word; an unchanged count after a failure report means
+  nothing was taken: only then a new number (``next_step``). This closes the race in
+  which a resend of a failed shot's trigger took an image nobody logged while the
+  next number took another (docs/reliability.md).
 - Each session starts its sequence numbers at a random base, so a new session (or
   ``--resume``) against a camera that still remembers an earlier session's numbers does
   not get an old photo's confirmation for a new capture.
 
 ArduPilot (camera library inside the autopilot, compid 1): IMAGE_START_CAPTURE to the
 autopilot, falling back to DO_DIGICAM_CONTROL when that is refused; the confirmation is
-CAMERA_FEEDBACK (or CAMERA_IMAGE_CAPTURED). ArduPilot offers no re-request of a lost
-CAMERA_FEEDBACK and is not known to honour the sequence number, so there a retry after a
-lost feedback may take a second photo (ours are de-duplicated in the flight log; see
-docs/reliability.md). A vehicle that acks but never confirms is reported as such, never
-counted as a capture.
+CAMERA_FEEDBACK (img_idx from 1). ArduPilot 4.7 answers REQUEST_MESSAGE for
+CAMERA_CAPTURE_STATUS and CAMERA_FEEDBACK (not 263), so it is counted like a camera
+component. PX4's camera trigger on the autopilot refuses both: there a capture whose
+confirmation is lost stays unknown (``Missing.unconfirmed``) and is not retaken. A
+vehicle that acks but never confirms is reported as such, never counted as a capture.
 """
 
 from __future__ import annotations
 
+import enum
 import secrets
 import threading
 from collections.abc import Callable
@@ -66,13 +73,53 @@ class Missing:
 
 _SEQUENCE_SPAN = 2 ** 22
 """Sequence bases are drawn below this; p4 is a float32, exact up to 2**24."""
-_STALE_MARGIN_S = 0.01
-"""Vehicle s: a failure report shot this long before our trigger is an older attempt's."""
-_FAILURE_GRACE_S = 0.5
-"""Vehicle s to wait for a success after a failure report (see _wait_confirmation)."""
 _STATUS_WAIT_S = 1.0
-"""How long (vehicle s) to wait for CAMERA_CAPTURE_STATUS when the camera is found."""
+"""How long (vehicle s) to wait for CAMERA_CAPTURE_STATUS after asking for it."""
 _STATUS_TRIES = 3
+_CAMERA_FEEDBACK_MESSAGE_ID = 180.0
+"""MAVLINK_MSG_ID_CAMERA_FEEDBACK: ArduPilot resends its last one when asked (4.7 SITL)."""
+
+
+class Next(enum.Enum):
+    """What to do once a trigger without a confirmation has settled (``next_step``)."""
+
+    TAKEN = "taken"  # the camera's count grew: its newest image is this capture's
+    NEW_NUMBER = "new number"  # a reported failure and no image: trigger under a new number
+    SAME_NUMBER = "same number"  # no failure known, or the camera can't count: same number
+
+
+@dataclass(frozen=True, slots=True)
+class Settled:
+    """What a settled trigger left behind: no confirmation came, and then this."""
+
+    failure_reported: bool  # the camera reported a failed shot for this capture
+    count_before: int | None  # the camera's image count when the capture started
+    count_after: int | None  # its count read after the trigger settled (None: won't say)
+
+    @property
+    def counted(self) -> bool:
+        """Both counts are known: whether an image was taken is a fact, not a guess."""
+        return self.count_before is not None and self.count_after is not None
+
+
+def next_step(settled: Settled) -> Next:
+    """Decide after a trigger that brought no confirmation, once no resend of it can still
+    reach the camera.
+
+    A grown count means an image was taken whose confirmation was lost: it is this
+    capture's (nothing else triggers the camera), so it is never taken again. An unchanged
+    count after a reported failure means nothing was taken: a new number. A camera that
+    cannot count gets the same number: a camera that honours it never takes a second image
+    under one number (the spec), and a new number could double a photo whose confirmation
+    was lost (docs/reliability.md, the double-photo race).
+    """
+    if settled.counted:
+        assert settled.count_before is not None and settled.count_after is not None
+        if settled.count_after > settled.count_before:
+            return Next.TAKEN
+        if settled.failure_reported:
+            return Next.NEW_NUMBER
+    return Next.SAME_NUMBER
 
 
 @dataclass(slots=True)
@@ -81,7 +128,11 @@ class _Pending:
 
     key: object
     sequence: int
-    triggered: bool = False  # a trigger may have reached the camera
+    count_before: int | None = None  # the camera's image count before this capture
+    open: bool = False  # a trigger may have reached the camera; its outcome is not settled
+    mark: int = 0  # position in the confirmations when the open trigger went out
+    failed: bool = False  # the camera reported this sequence's shot failed
+    settle_s: float = 0.0  # vehicle s after which no send of the trigger can still arrive
 
 
 class CameraClient:
@@ -104,9 +155,9 @@ class CameraClient:
         self._cond = threading.Condition()
         self._confirmed: list[wire.ImageCaptured] = []
         self._seen_indices: set[tuple[str, int]] = set()
-        self._next_index: int | None = None  # the index the camera's next image gets
         self._image_count: int | None = None
-        self.recovered = 0  # confirmations obtained by re-request or same-number resend
+        self.counts = False  # the camera answers CAMERA_CAPTURE_STATUS (set by discover)
+        self.recovered = 0  # confirmations obtained by re-request or by the camera's count
         self._poll: Callable[[], None] | None = None
         link.listen(self._on_event)
 
@@ -135,27 +186,28 @@ class CameraClient:
     def discover(self) -> int | None:
         """Read the camera's image count (the next image's index); None if it won't say.
 
-        Called at connect and again before every new capture: an earlier capture's image
-        whose confirmation was lost (and which was then given up as missing) must not be
-        taken for the next capture's when that one's confirmation is re-requested by index.
+        Called at connect, before every new capture and after a trigger that brought no
+        confirmation: the count tells whether an image was taken (``next_step``). PX4's
+        camera components and ArduPilot (4.5 on: REQUEST_MESSAGE 262 to the autopilot)
+        answer; PX4's camera trigger refuses it (DENIED), and then nothing is counted.
         """
-        if self._on_autopilot:
-            return None
         with self._cond:
             self._image_count = None  # only a fresh answer counts
         for _ in range(_STATUS_TRIES):  # the answer itself may be lost
             try:
                 self._commander.send(wire.Command.REQUEST_MESSAGE,
                                      params(float(wire.Stream.CAMERA_CAPTURE_STATUS)),
-                                     component_id=self.component_id)
-            except (CommandDenied, LinkTimeout):
+                                     component_id=self.component_id, poll=self._poll)
+            except CommandDenied:
+                return None  # this camera cannot count
+            except LinkTimeout:
                 continue
             deadline = self._clock.deadline(_STATUS_WAIT_S)
             with self._cond:
                 while self._image_count is None and not deadline.expired():
                     self._cond.wait(timeout=0.02)
                 if self._image_count is not None:
-                    self._next_index = max(self._next_index or 0, self._image_count)
+                    self.counts = True
                     return self._image_count
         return None
 
@@ -177,70 +229,54 @@ class CameraClient:
             self._use_digicam = True  # ArduPilot without a MAVLink camera: the old command
             self._trigger(sequence)
 
-    def _answers(self, event: wire.ImageCaptured, expected: int | None,
-                 sent_s: float | None) -> bool:
-        """Whether ``event`` is about the image this attempt is waiting for."""
-        if not event.ok:
-            # the camera says a shot failed: this attempt's, unless it was shot before
-            # this attempt's trigger went out (a late report of an earlier attempt)
-            return (sent_s is None or event.time_boot_s is None
-                    or event.time_boot_s >= sent_s - _STALE_MARGIN_S)
-        if expected is not None and event.source == "camera_image_captured":
-            return event.index >= expected  # lower indices are older images
+    def _first_index(self) -> int:
+        """The index the image after ``count`` images gets, minus ``count``: ArduPilot's
+        CAMERA_FEEDBACK img_idx counts from 1, CAMERA_IMAGE_CAPTURED from 0."""
+        return 1 if self._on_autopilot else 0
+
+    def _answers(self, event: wire.ImageCaptured, count_before: int | None) -> bool:
+        """Whether ``event`` (arrived since the trigger went out) is about this capture.
+
+        A failure report always is: before this capture moved to a new number, every
+        send of the old one had settled, so no earlier attempt can report any more.
+        (Judging by the report's shot time failed at 20x: the client's estimate of the
+        vehicle clock was ahead by more than the time from trigger to shot.)
+        """
+        if not event.ok or count_before is None:
+            return True
+        if event.source == "camera_image_captured" and not self._on_autopilot:
+            return event.index >= count_before  # lower indices are older images
+        if event.source == "camera_feedback":
+            return event.index > count_before  # img_idx counts from 1
         return True
 
-    def _wait_confirmation(self, after: int, expected: int | None, timeout_s: float,
-                           sent_s: float | None = None) -> wire.ImageCaptured | None:
-        """The confirmation for this capture arriving after position ``after``.
-
-        A success wins over a failure report: a resent trigger (its ack was lost) can
-        make the camera shoot again after a failed shot, and acting on the failure
-        first would take one more image under a new number. So a failure is returned
-        only once ``_FAILURE_GRACE_S`` has passed without a success.
-        """
-        deadline = self._clock.deadline(timeout_s)
-        failure_deadline = None
+    def _wait(self, after: int, count_before: int | None, until: Callable[[], bool],
+              success_only: bool = False) -> wire.ImageCaptured | None:
+        """The first answer for this capture after position ``after`` (a success wins over
+        a failure report seen at the same time), or None once ``until()`` holds."""
         while True:
             with self._cond:
-                answers = [e for e in self._confirmed[after:]
-                           if self._answers(e, expected, sent_s)]
+                answers = [e for e in self._confirmed[after:] if self._answers(e, count_before)]
                 success = next((e for e in answers if e.ok), None)
                 if success is not None:
                     return success
-                if answers and failure_deadline is None:
-                    failure_deadline = self._clock.deadline(_FAILURE_GRACE_S)
-                if failure_deadline is not None and failure_deadline.expired():
+                if answers and not success_only:
                     return answers[0]
-                if deadline.expired():
-                    return answers[0] if answers else None
-                self._cond.wait(timeout=min(0.02, max(0.001, self._clock.wall_for(
-                    deadline.remaining_s()))))
+                if until():
+                    return None
+                self._cond.wait(timeout=0.02)
             if self._poll is not None:
                 self._poll()
 
-    def _can_request(self, expected: int | None) -> bool:
-        return expected is not None and not self._use_digicam and not self._on_autopilot
-
-    def _request_lost(self, expected_index: int) -> None:
-        try:
-            self._commander.send(wire.Command.REQUEST_MESSAGE,
-                                 params(_IMAGE_CAPTURED_MESSAGE_ID, expected_index),
-                                 component_id=self.component_id, retries=1, poll=self._poll)
-        except (CommandDenied, LinkTimeout):
-            pass  # the camera cannot resend it: the same-number trigger follows
-
-    def _mark(self) -> tuple[int, int | None]:
+    def _mark(self) -> int:
         with self._cond:
-            return len(self._confirmed), self._next_index
+            return len(self._confirmed)
 
-    def _done(self, event: wire.ImageCaptured, attempt: int) -> Confirmation:
-        sequence = self._pending.sequence if self._pending is not None else self._sequence
-        with self._cond:
-            if event.source == "camera_image_captured":
-                self._next_index = max(event.index + 1, self._next_index or 0)
+    def _done(self, pending: _Pending, index: int, source: str, attempt: int
+              ) -> Confirmation:
         self._pending = None
-        return Confirmation(image_index=event.index, time_s=self._clock.now_s(),
-                            attempts=attempt, source=event.source, sequence=sequence)
+        return Confirmation(image_index=index, time_s=self._clock.now_s(), attempts=attempt,
+                            source=source, sequence=pending.sequence)
 
     def capture(self, key: object = None, poll: Callable[[], None] | None = None
                 ) -> Confirmation | Missing:
@@ -248,7 +284,7 @@ class CameraClient:
 
         Calling it again with the same ``key`` (after an exception from ``poll``, e.g. a
         link loss, or after a Missing) continues the same capture: the same sequence
-        number, and first a re-request of the image that may already exist. ``poll`` runs
+        number, and first the settling of the trigger whose outcome is open. ``poll`` runs
         between steps and may raise to interrupt the capture.
         """
         self._poll = poll
@@ -258,64 +294,110 @@ class CameraClient:
             self._poll = None
 
     def _capture(self, key: object) -> Confirmation | Missing:
-        poll = self._poll
         pending = self._pending
         if pending is None or pending.key != key:
-            if self._can_request(self._next_index):
-                self.discover()
+            count = self.discover() if self.counts else None
             self._sequence += 1
-            pending = self._pending = _Pending(key, self._sequence)
+            pending = self._pending = _Pending(key, self._sequence, count_before=count)
         reasons: list[str] = []
         for attempt in range(1, self.retries + 2):
-            if poll is not None:
-                poll()
-            mark, expected = self._mark()
-            if pending.triggered and self._can_request(expected):
-                # the outcome of an earlier trigger is unknown: the image may exist
-                self._request_lost(expected)
-                event = self._wait_confirmation(mark, expected, self.timeout_s / 2)
-                if event is not None and event.ok:
-                    self.recovered += 1
-                    return self._done(event, attempt)
-                mark, expected = self._mark()
-            sent_s = self._clock.now_s()
+            if self._poll is not None:
+                self._poll()
+            if pending.open:  # an earlier trigger (a link loss cut its wait short)
+                done = self._settle(pending, attempt)
+                if done is not None:
+                    return done
+            mark = pending.mark = self._mark()
+            pending.open = True
+            pending.failed = False
             try:
-                pending.triggered = True
                 self._trigger(pending.sequence)
-            except CommandDenied as error:
+            except (CommandDenied, LinkTimeout) as error:
+                # a resend may still have been carried out: settled before the next try
+                pending.settle_s = self._clock.now_s() + self._commander.timeout_s
                 reasons.append(str(error))
                 continue
-            except LinkTimeout as error:
-                reasons.append(str(error))
-                continue
-            event = self._wait_confirmation(mark, expected, self.timeout_s, sent_s)
-            if event is None and self._can_request(expected):
-                self._request_lost(expected)
-                event = self._wait_confirmation(mark, expected, self.timeout_s, sent_s)
-                if event is not None and event.ok:
-                    self.recovered += 1
-            if event is None:
-                reasons.append("acknowledged, but no confirmation within "
-                               f"{self.timeout_s:g} s")
-                continue
-            if not event.ok:
-                reasons.append(f"camera reported image {event.index} failed")
-                self._sequence += 1  # a failed photo: the next one is a new image
-                pending.sequence = self._sequence
-                pending.triggered = False
-                continue
-            return self._done(event, attempt)
-        if pending.triggered and self._can_request(self._next_index):
-            # the last photo's fate is unknown: ask for it once more before calling it
-            # missing (a photo taken but unlogged would be retaken on --resume)
-            mark, expected = self._mark()
-            self._request_lost(expected)
-            event = self._wait_confirmation(mark, expected, self.timeout_s)
+            # an ack may answer an earlier send while the last resend is still on its way
+            pending.settle_s = self._clock.now_s() + self._commander.timeout_s
+            deadline = self._clock.deadline(self.timeout_s)
+            event = self._wait(mark, pending.count_before, deadline.expired)
             if event is not None and event.ok:
-                self.recovered += 1
-                return self._done(event, self.retries + 1)
+                return self._done(pending, event.index, event.source, attempt)
+            if event is not None:
+                pending.failed = True
+                reasons.append(f"camera reported image {event.index} failed")
+            else:
+                reasons.append(f"acknowledged, but no confirmation within {self.timeout_s:g} s")
+            done = self._settle(pending, attempt)
+            if done is not None:
+                return done
+        if pending.open:  # the last trigger went unanswered: did it take an image?
+            done = self._settle(pending, self.retries + 1)
+            if done is not None:
+                return done
         return Missing(attempts=self.retries + 1, reason="; ".join(reasons[-2:]),
-                       unconfirmed=pending.triggered)
+                       unconfirmed=pending.open)
+
+    def _settle(self, pending: _Pending, attempt: int) -> Confirmation | None:
+        """Let the open trigger settle, then find out whether it took an image.
+
+        Waits until no resend of it can still reach the camera (a success confirmation
+        arriving meanwhile ends the capture), then reads the camera's count: grown, the
+        image is this capture's (its confirmation asked for again, else the count's word);
+        unchanged, nothing was taken. Updates ``pending`` for the next trigger.
+        """
+        mark = pending.mark
+        settle = self._clock.deadline(max(0.0, pending.settle_s - self._clock.now_s()))
+        event = self._wait(mark, pending.count_before, settle.expired, success_only=True)
+        if event is not None:
+            return self._done(pending, event.index, event.source, attempt)
+        count_after = self.discover() if self.counts else None
+        step = next_step(Settled(pending.failed, pending.count_before, count_after))
+        if step is Next.TAKEN:
+            assert pending.count_before is not None
+            return self._fetch(pending, attempt, mark)
+        if step is Next.NEW_NUMBER:
+            self._sequence += 1
+            pending.sequence = self._sequence
+        if count_after is not None:
+            pending.open = False  # counted: nothing was taken
+            return None
+        found = self._request_lost(pending, mark)  # can't count: ask for the image itself
+        return None if found is None else self._done(pending, found.index, found.source,
+                                                     attempt)
+
+    def _fetch(self, pending: _Pending, attempt: int, mark: int) -> Confirmation:
+        """The camera counted this capture's image: ask for its confirmation (pose, time);
+        if that is lost too, the count's word is enough for the index."""
+        assert pending.count_before is not None
+        found = self._request_lost(pending, mark)
+        self.recovered += 1
+        if found is not None:
+            return self._done(pending, found.index, found.source, attempt)
+        return self._done(pending, pending.count_before + self._first_index(),
+                          "camera_capture_status", attempt)
+
+    def _request_lost(self, pending: _Pending, mark: int) -> wire.ImageCaptured | None:
+        """Ask for a lost confirmation: by index from a camera component, ArduPilot's last
+        CAMERA_FEEDBACK from the autopilot; None when nothing came."""
+        if self._on_autopilot:
+            if not self.counts:
+                return None  # PX4's camera trigger: no re-request at all
+            request = params(_CAMERA_FEEDBACK_MESSAGE_ID)
+        elif pending.count_before is None:
+            return None
+        else:
+            request = params(_IMAGE_CAPTURED_MESSAGE_ID, pending.count_before)
+        try:
+            self._commander.send(wire.Command.REQUEST_MESSAGE, request,
+                                 component_id=self.component_id, retries=1, poll=self._poll)
+        except (CommandDenied, LinkTimeout):
+            return None
+        deadline = self._clock.deadline(self.timeout_s / 2)
+        event = self._wait(mark, pending.count_before, deadline.expired, success_only=True)
+        if event is not None:
+            self.recovered += 1
+        return event
 
     def abandon(self) -> None:
         """Forget the capture in progress (it was recorded as missing)."""
@@ -328,6 +410,6 @@ class CameraClient:
         rather than count it as taken or as not taken.
         """
         pending = self._pending
-        if pending is None or not pending.triggered:
+        if pending is None or not pending.open:
             return None
         return pending.key, pending.sequence

@@ -156,8 +156,19 @@ class Camera:
         return M.MAV_RESULT_UNSUPPORTED, nothing
 
     def request_message(self, msg_id: int, index: float) -> Callable[[], None] | None:
-        """REQUEST_MESSAGE for camera messages; None if not ours."""
-        if self.flavour != "px4" or not self.present:
+        """REQUEST_MESSAGE for camera messages; None if not ours.
+
+        ArduPilot (4.7 SITL with CAM1_TYPE 1) answers CAMERA_CAPTURE_STATUS and resends
+        its last CAMERA_FEEDBACK, not CAMERA_IMAGE_CAPTURED; PX4's camera trigger answers
+        neither."""
+        if not self.present or self.trigger:
+            return None
+        if self.flavour != "px4":
+            if msg_id == M.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS:
+                return self.capture_status
+            taken = [c for c in self.captures if c.result == 1]
+            if msg_id == M.MAVLINK_MSG_ID_CAMERA_FEEDBACK and taken:
+                return lambda: self._confirm(taken[-1])
             return None
         if msg_id == M.MAVLINK_MSG_ID_CAMERA_INFORMATION:
             return self.camera_information

@@ -4,7 +4,9 @@ Every command addressed to us gets exactly one COMMAND_ACK per received copy, at
 the component that handled it. Clients resend when an ack is lost (MAVSDK with confirmation
 0 every time, notes section 4), so a repeat of an accepted command with the same parameters
 from the same sender within DEDUP_WINDOW_S is re-acked with the first result and not run
-again. Refused commands changed nothing and are evaluated again when repeated.
+again. Refused commands changed nothing and are evaluated again when repeated. A
+REQUEST_MESSAGE is answered every time (it changes nothing; a client asking again for a
+camera's count wants the count now, as the real autopilots answer it).
 """
 
 from __future__ import annotations
@@ -115,7 +117,8 @@ class CommandHandler:
         key = (cmd.src_system, cmd.src_component, cmd.target_component, cmd.command)
         pkey = _params_key(cmd.params)
         seen = self._recent.get(key)
-        if seen is not None and seen[0] == pkey and now_s - seen[1] <= DEDUP_WINDOW_S:
+        if (seen is not None and seen[0] == pkey and now_s - seen[1] <= DEDUP_WINDOW_S
+                and cmd.command != M.MAV_CMD_REQUEST_MESSAGE):
             self.duplicates += 1
             self._event("command_duplicate", command=cmd.command, result=seen[2])
             self._ack(mav, cmd, seen[2])
@@ -200,7 +203,7 @@ class CommandHandler:
                 return M.MAV_RESULT_DENIED, None
             msg_id = int(p[0])
             sender = self.emitters.get(msg_id)
-            if sender is None and ap.flavour == "px4":
+            if sender is None:
                 sender = self.camera.request_message(msg_id, p[1])
             if sender is None:
                 return M.MAV_RESULT_UNSUPPORTED, None

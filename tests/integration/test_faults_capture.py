@@ -98,11 +98,24 @@ def test_missing_capture_continues_or_aborts_per_config(tmp_path: Path):
     assert_landed_disarmed(sim)
 
 
+def _still_missing_at(records: list[dict], end: int) -> list[int]:
+    """Capture rows recorded missing (retakeable: not unconfirmed) and not captured in
+    ``records[:end]``: what a second chance starting at ``end`` must revisit."""
+    missed: dict[int, bool] = {}
+    for r in records[:end]:
+        if r["event"] == "capture_missing":
+            missed[r["row"]] = bool(r["unconfirmed"])
+        elif r["event"] == "capture":
+            missed.pop(r["row"], None)
+    return sorted(row for row, unconfirmed in missed.items() if not unconfirmed)
+
+
 def test_missing_captures_get_a_second_chance_before_home(tmp_path: Path):
     """No retries at the pose, half the shots failing: what is still missing after the
     rows is flown to again along the path and retaken; a row is logged captured once,
-    and the camera holds one image per logged capture."""
-    outcomes = {}
+    and the camera holds one image per logged capture. Every judgement is on the facts
+    of one run: retries are timed, so two runs of one seed need not miss the same rows."""
+    runs = {}
     for passes in (0, 2):
         sub = tmp_path / f"passes{passes}"
         sub.mkdir()
@@ -112,20 +125,32 @@ def test_missing_captures_get_a_second_chance_before_home(tmp_path: Path):
         sim = sim_log(log_dir)
         assert_no_image_twice(sim, records)
         assert_landed_disarmed(sim)
-        outcomes[passes] = (records, {r["row"] for r in logged_captures(records)})
-    records, first = outcomes[0]
-    assert len(first) < 4, "seed 1 at p = 0.5 misses some capture in one pass"
-    records, second = outcomes[2]
-    revisits = [r for r in records if r["event"] == "revisit"]
-    assert revisits and revisits[0]["rows"] == sorted(set(SMALL_PATH_CAPTURE_ROWS) - first)
-    assert len(second) > len(first), "a second chance took a missing one"
-    assert_each_capture_once(records, rows=sorted(second))
+        captured = {r["row"] for r in logged_captures(records)}
+        assert_each_capture_once(records, rows=sorted(captured))
+        never = set(SMALL_PATH_CAPTURE_ROWS) - captured
+        reasons = {r["row"]: r["reason"] for r in records if r["event"] == "capture_missing"}
+        for row in never:  # reported missing with its reason, and in the summary
+            assert reasons.get(row), f"row {row}: neither captured nor reported missing"
+            assert f"row {row}" in done.stderr, done.stderr
+        assert done.returncode == (1 if never else 0), done.stderr
+        runs[passes] = (records, captured)
+    records, _ = runs[0]
+    assert not [r for r in records if r["event"] == "revisit"], "passes 0: no second chance"
+    records, captured = runs[2]
+    at = [i for i, r in enumerate(records) if r["event"] == "revisit"]
+    # the camera's first draw at this seed fails row 1's first shot in every run
+    assert at, "seed 1 at p = 0.5 misses a capture in the first pass"
+    for i in at:
+        assert records[i]["rows"] == _still_missing_at(records, i), records[i]
+        assert records[i]["rows"], "a pass revisits something"
+    # every revisited row was tried again: a capture or a new miss after the revisit
+    tried = {r["row"] for r in records[at[0]:] if r["event"] in ("capture", "capture_missing")}
+    assert set(records[at[0]]["rows"]) <= tried
     # the revisit flew back along the path's own rows only: every waypoint is a row
     order = [r["row"] for r in records if r["event"] == "waypoint"]
     assert all(abs(a - b) <= 1 for a, b in zip(order, order[1:], strict=False))
 
 
-@pytest.mark.slow  # seed 8 took a fifth image in the fresh-clone CI run: docs/reliability.md
 @pytest.mark.parametrize("seed", [3, 8])
 def test_lost_confirmations_and_outages_never_double_a_photo(tmp_path: Path, seed: int):
     """Confirmations lost by the camera (p = 0.5) and two 2.5 s link outages across the
