@@ -300,9 +300,9 @@ def _main(argv: Sequence[str] | None) -> int:
         done = frozenset(done_capture_rows(read_records(args.resume), path_digest(path)))
         left = [r for r in path.captures if r not in done]
         console.print(f"resuming: {len(done)} captures done, {len(left)} to fly")
-        if not left:
-            console.print("nothing left to fly: every capture is in the log")
-            return EXIT_OK
+        if not left:  # the client may have died on the way home: is it still flying?
+            console.print("every capture is in the log: connecting only to bring the "
+                          "vehicle home if it is still flying")
     georef = None
     if args.mode == "mission":
         if args.resume is not None:
@@ -327,7 +327,8 @@ def _main(argv: Sequence[str] | None) -> int:
     info = {"dry_run": args.dry_run, "argv": list(argv) if argv is not None else sys.argv[1:]}
     options = FlightOptions(connection=link, log_dir=log_dir, done_rows=done,
                             signing_key=key, system_id=args.system_id, session_info=info,
-                            camera_check=not args.no_camera_check)
+                            camera_check=not args.no_camera_check,
+                            resume=args.resume is not None)
     try:
         with LiveProgress(console) as progress:
             if georef is not None:

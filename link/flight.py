@@ -44,7 +44,7 @@ from __future__ import annotations
 import os
 
 from link import wire
-from link.actions import Actions
+from link.actions import Actions, in_air
 from link.camera import CameraClient
 from link.capture_step import CaptureStep
 from link.commands import CommandDenied, Commander, LinkTimeout
@@ -174,7 +174,7 @@ class Flight:
                 if isinstance(error, LinkTimeout):
                     outcome = Outcome.LINK_LOST if session.never_heard() else Outcome.REFUSED
                 message = str(error)
-                if outcome is not Outcome.LINK_LOST:
+                if outcome is not Outcome.LINK_LOST and not self.sequencer.hands_off:
                     self.actions.safe_stop(hold_first=True)
         except KeyboardInterrupt:
             outcome, message = Outcome.INTERRUPTED, "interrupted (Ctrl-C) twice"
@@ -211,7 +211,12 @@ class Flight:
     # ================================================================== the hooks
 
     def _take_off(self) -> None:
-        """Leave the ground and reach the first row (``MissionModeFlight``: upload, start)."""
+        """Leave the ground and reach the first row (``MissionModeFlight``: upload, start);
+        with ``--resume`` and the vehicle flying, take it over in the air instead."""
+        state = self.telemetry.state()
+        if self.options.resume and state.armed and in_air(state):
+            self.sequencer.take_over()
+            return
         self.sequencer.take_off()
 
     def _fly_rows(self) -> None:

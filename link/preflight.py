@@ -1,7 +1,8 @@
 """Pre-flight checks, before anything moves: can this vehicle fly this mission now?
 
 The mission's duration (climb and descent included) against ``battery_budget_s``, the
-battery above ``battery_min_percent``, the vehicle not already armed, a camera that can
+battery above ``battery_min_percent``, the vehicle not already armed (``--resume``: unless
+it is flying, to be taken over in the air), a camera that can
 take and confirm a photograph (``link.camera_check``; before the estimate's wait, which
 can take a minute), and a valid position estimate within ``arm_timeout_s`` (else the
 vehicle is asked to arm once, so that its own reasons are reported).
@@ -10,7 +11,7 @@ vehicle is asked to arm once, so that its own reasons are reported).
 from __future__ import annotations
 
 from link import camera_check
-from link.actions import Actions
+from link.actions import Actions, in_air
 from link.results import Outcome
 from link.session import Abort, Session
 from mission.path import MissionPath
@@ -22,6 +23,10 @@ def preflight(session: Session, actions: Actions, path: MissionPath) -> None:
     s = session
     v = s.vehicle
     s.reporter.update(phase="pre-flight")
+    state = s.telemetry.state()
+    flying = state.armed and in_air(state)
+    if s.options.resume and not flying and s.options.done_rows >= set(path.captures):
+        raise Abort(Outcome.COMPLETED, "nothing left to fly: every capture is in the log")
     timing = plan_timing(path, v)
     climb_s = v.takeoff_height_m / v.max_speed_v_m_s
     needed_s = timing.duration_s + 2 * climb_s
@@ -36,8 +41,14 @@ def preflight(session: Session, actions: Actions, path: MissionPath) -> None:
         raise Abort(Outcome.REFUSED, f"battery at {state.battery_percent:.0f} %, below "
                                      f"battery_min_percent = {v.battery_min_percent:g} %")
     if state.armed:
-        raise Abort(Outcome.REFUSED, "the vehicle is already armed; land and disarm it "
-                                     "before starting a mission")
+        if s.options.resume and in_air(state):
+            s.log.event("flying_on_connect", time_s=s.clock.now_s())
+        elif in_air(state):
+            raise Abort(Outcome.REFUSED, "the vehicle is already flying: --resume LOG_DIR "
+                                         "takes it over in the air; else land it first")
+        else:
+            raise Abort(Outcome.REFUSED, "the vehicle is already armed on the ground; let "
+                                         "it disarm (or disarm it) before starting a mission")
     if s.options.camera_check:
         check_camera(s)  # before the estimate's wait: it can take a minute
     if not s.telemetry.position_valid():

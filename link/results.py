@@ -92,6 +92,7 @@ class FlightOptions:
     signing_key: bytes | None = None
     system_id: int | None = None  # fly only this system (None: the only vehicle heard)
     camera_check: bool = True  # refuse before arming when the vehicle has no camera
+    resume: bool = False  # --resume: a vehicle flying on connect is taken over in the air
     session_info: dict = field(default_factory=dict)
 
 

@@ -12,6 +12,7 @@ At the end: back to the start, then land (or hover there: ``end_action``).
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable
 
 from link import wire
@@ -23,7 +24,7 @@ from link.results import MissingCapture, Outcome
 from link.session import Abort, LinkLost, LowBattery, Session, ned_distance_m
 from link.telemetry import VehicleState
 from link.tracking import SegmentTrack, SegmentWatch, cross_track_m
-from mission.frames import Alignment, CloudPose, wrap_pi
+from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
 from mission.path import MissionPath, PathRow
 from mission.trajectory import SegmentMotion, segment_motion
 
@@ -66,6 +67,34 @@ def revisit(missing: list[MissingCapture], here: int) -> list[int]:
     return list(range(here, far + step, step))
 
 
+def nearest_segment(points: list[tuple[float, float, float]],
+                    here: tuple[float, float, float]) -> tuple[int, float]:
+    """(a, distance): the path segment ``a``-``a+1`` nearest ``here`` and how far it is;
+    a one-row path is its own segment (0, distance to the row)."""
+    if len(points) == 1:
+        return 0, math.dist(points[0], here)
+    return min(((a, cross_track_m(here, points[a], points[a + 1]))
+                for a in range(len(points) - 1)), key=lambda item: (item[1], item[0]))
+
+
+def join_order(segment: int, todo: list[int], rows: int) -> list[int]:
+    """The rows to fly after taking a vehicle over near segment ``segment``-``segment+1``:
+    from the segment's end on to the last capture to do ahead, then back along the rows
+    to the first one behind; from its start backwards when none is ahead. Consecutive
+    rows only, so every leg after the join is one the planner proved clear; with nothing
+    to do, just the nearer end (the flight then returns and lands)."""
+    ahead = [r for r in todo if r > segment]
+    behind = [r for r in todo if r <= segment]
+    if not ahead:
+        stop = min(behind) if behind else segment
+        return list(range(segment, stop - 1, -1))
+    far = max(ahead)
+    order = list(range(min(segment + 1, rows - 1), far + 1))
+    if behind:
+        order += list(range(far - 1, min(behind) - 1, -1))
+    return order
+
+
 class AfterOutage(enum.Enum):
     """What the vehicle did while the link was down, judged from fresh telemetry."""
 
@@ -96,6 +125,8 @@ class Sequencer:
         self.reached_row = 0
         self.segments: list[SegmentTrack] = []
         self.track_holds = 0
+        self.joined: tuple[int, NedSetpoint] | None = None  # (segment, pose) of a take-over
+        self.hands_off = False  # refused to take the vehicle over: leave it to its own mode
 
     # ------------------------------------------------------------------ take-off
 
@@ -117,6 +148,56 @@ class Sequencer:
             self.move(via(self.alignment.to_cloud(start)), first)
         s.check_battery = True
         s.log.event("takeoff_done", time_s=s.clock.now_s())
+
+    def take_over(self) -> None:
+        """``--resume`` with the vehicle armed and flying (the client died in the air): no
+        arming, no take-off. Both autopilots hold at factory settings (PX4: Hold after
+        COM_OF_LOSS_T; ArduPilot: GUIDED keeps its last target), usually on the planned
+        path. The vehicle is taken over only within ``max_cross_track_m`` of a segment of
+        the path (waiting up to TRACK_RECOVER_S for a hover that wanders): the straight
+        join to that segment's end then stays inside the same tube around a proven-clear
+        segment that the client accepts in normal flight (distance to a segment is
+        convex). Farther off, it is left holding in its own mode with one line."""
+        s = self.session
+        v = s.vehicle
+        rows = [self.alignment.to_ned(row_pose(r)) for r in self.path.rows]
+        points = [(p.north_m, p.east_m, p.down_m) for p in rows]
+
+        def near(st: VehicleState) -> bool:
+            return st.pose is not None and nearest_segment(
+                points, (st.pose.north_m, st.pose.east_m, st.pose.down_m)
+            )[1] <= v.max_cross_track_m
+        s.reporter.update(phase="take-over")
+        state = s.wait(near, TRACK_RECOVER_S)
+        if state is None:
+            state = s.telemetry.state()
+            self.hands_off = True
+            s.vehicle_left = "in the air, in its own hold mode (not taken over)"
+            if state.pose is None:
+                raise Abort(Outcome.REFUSED, "the vehicle is flying but reports no position: "
+                                             "not taking it over; land it by its own means")
+            off = nearest_segment(points, (state.pose.north_m, state.pose.east_m,
+                                           state.pose.down_m))[1]
+            raise Abort(Outcome.REFUSED,
+                        f"the vehicle is flying {off:.2f} m from the planned path (more than "
+                        f"max_cross_track_m = {v.max_cross_track_m:g} m): not taking it over;"
+                        " bring it back near the path or land it, then --resume")
+        pose = state.pose
+        segment, off = nearest_segment(points, (pose.north_m, pose.east_m, pose.down_m))
+        s.note(f"the vehicle is flying, {off:.2f} m from the path near row {segment}: "
+               "taking it over in the air", 5)
+        s.stream.hold(pose)
+        s.stream.start()
+        if not s.flavour.in_mode(state.custom_mode, s.flavour.control_mode):
+            s.pause(PRESTREAM_S)
+            self.actions.set_mode(s.flavour.control_mode)
+        s.airborne = True
+        s.in_control = True
+        s.check_battery = True
+        s.flight_start_s = s.clock.now_s()
+        self.joined = (segment, pose)
+        s.log.event("taken_over", segment=segment, off_path_m=round(off, 4),
+                    mode=s.flavour.mode_name(state.custom_mode), time_s=s.clock.now_s())
 
     # ------------------------------------------------------------------ moving
 
@@ -216,18 +297,25 @@ class Sequencer:
     def fly_rows(self) -> None:
         """The first pass over the rows, then the second chances."""
         order, todo = first_pass(self.step.capture_rows, self.session.options.done_rows)
+        start = None
+        if self.joined is not None:  # taken over in the air: on from where it is
+            segment, pose = self.joined
+            order = join_order(segment, todo, len(self.path.rows))
+            start = via(self.alignment.to_cloud(pose))
         self.session.reporter.update(phase="mission", waypoints=len(self.path.rows),
                                      captures_total=len(todo), captures_done=0)
-        self._fly(order, set(todo))
+        self._fly(order, set(todo), start)
         self._second_chances()
 
-    def _fly(self, order: list[int], captures: set[int]) -> None:
+    def _fly(self, order: list[int], captures: set[int], start: PathRow | None = None
+             ) -> None:
         """Fly the rows ``order`` (consecutive indices, either way: every segment is one
         the planner proved clear), capturing at the rows in ``captures``; a lost link
-        is recovered and the flight goes on where it was."""
+        is recovered and the flight goes on where it was. ``start``: where the vehicle
+        is when that is not the first row (a take-over in the air)."""
         s = self.session
         rows = self.path.rows
-        resume_from: PathRow | None = None
+        resume_from: PathRow | None = start
         n = 0
         while n < len(order):
             i = order[n]
@@ -314,6 +402,14 @@ class Sequencer:
         if not s.flavour.in_mode(state.custom_mode, s.flavour.control_mode):
             s.pause(PRESTREAM_S)
             self.actions.set_mode(s.flavour.control_mode)
+            # its failsafe may have landed it meanwhile (a refused mode is retried with
+            # backoff for seconds): a landed, disarmed vehicle is not flown on
+            state = s.telemetry.state()
+            if after_outage(state) is not AfterOutage.FLYING:
+                s.airborne = state.armed
+                s.vehicle_left = "landed (its failsafe)" if not state.armed else "landing"
+                raise Abort(Outcome.LINK_LOST, "link restored, but the vehicle's failsafe "
+                                               "landed it while control was taken back")
         s.in_control = True
         s.log.event("control_regained", row=row_index, time_s=s.clock.now_s())
         s.reporter.update(phase="mission")

@@ -165,7 +165,12 @@ def test_lost_confirmations_and_outages_never_double_a_photo(tmp_path: Path, see
     # missing at the end: a row missed once may have been retaken (second chances)
     missing = ({r["row"] for r in records if r["event"] == "capture_missing"}
                - {r["row"] for r in logged_captures(records)})
-    assert_each_capture_once(records, rows=[r for r in (1, 2, 3, 4) if r not in missing])
+    captured = sorted({r["row"] for r in logged_captures(records)})
+    assert_each_capture_once(records, rows=captured)
+    if records[-1]["outcome"] != "link_lost":
+        # only the vehicle's own failsafe (an outage during the climb on a loaded
+        # machine: the outages are on the simulator's clock) may leave rows unflown
+        assert captured == [r for r in (1, 2, 3, 4) if r not in missing], records[-1]
     assert_landed_disarmed(sim)
     if done.returncode == 0:
         assert len(logged_captures(records)) == 4

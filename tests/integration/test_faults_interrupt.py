@@ -86,6 +86,55 @@ def test_sigkill_leaves_a_valid_log_and_resume_flies_only_the_missing(tmp_path: 
     assert_landed_disarmed(sim_records)
 
 
+def test_sigkill_in_the_air_then_resume_takes_the_vehicle_over(tmp_path: Path):
+    """The client dies mid-mission and the vehicle holds in the air (PX4's offboard-loss
+    Hold, here for up to 300 simulated s); --resume takes it over where it hovers: no
+    second arming or take-off, on along the path to the captures not yet logged, each
+    capture once across both sessions, landed."""
+    port = free_udp_port()
+    log_dir = tmp_path / "log"
+    log_dir.mkdir()
+    state_log = tmp_path / "sim_state.jsonl"
+    sim = popen(sim_cmd(port, state_log, "--seed", "6", "--failsafe-land-after", "300",
+                        speedup=SPEEDUP))
+    link = f"udpin:127.0.0.1:{port}"
+    try:
+        client = popen(fly_cmd(log_dir, "--link", link), stdout=tmp_path / "first.out")
+        try:
+            wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"
+                                       and r["index"] == 1), 25, "the second capture")
+            os.kill(client.pid, signal.SIGKILL)
+            client.wait(timeout=5)
+        finally:
+            stop(client)
+        killed_at = states(sim_log(state_log))[-1]["t_s"]
+        # the vehicle noticed: its failsafe holds it in the air
+        wait_until(lambda: (lambda s: bool(s) and s[-1]["mode"] == "LOITER")(
+            states(sim_log(state_log))), 10, "the vehicle's failsafe Hold")
+        resumed = subprocess.run(fly_cmd(log_dir, "--link", link, "--resume", str(log_dir)),
+                                 cwd=ROOT, capture_output=True, text=True, timeout=40)
+    finally:
+        stop(sim)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    records = flight_records(log_dir)
+    second = records[[i for i, r in enumerate(records) if r["event"] == "session_start"][1]:]
+    events = [r["event"] for r in second]
+    assert "flying_on_connect" in events and "taken_over" in events
+    assert "armed_by_client" not in events and "takeoff_done" not in events
+    counts = Counter(r["row"] for r in logged_captures(records))
+    assert counts == Counter(SMALL_PATH_CAPTURE_ROWS), f"each capture once: {counts}"
+    sim_records = sim_log(state_log)
+    taken_at = next(r for r in second if r["event"] == "taken_over")["time_s"]
+    between = [s for s in states(sim_records) if killed_at < s["t_s"] < taken_at]
+    assert between and not any(s["on_ground"] for s in between), (
+        "the vehicle stayed in the air between the sessions")
+    arms = [r for r in sim_events(sim_records, "command") if r["command"] == 400
+            and r["t_s"] > killed_at]
+    assert not arms, "not armed again"
+    assert_no_image_twice(sim_records, records)
+    assert_landed_disarmed(sim_records)
+
+
 def test_sigkill_of_a_dry_run_takes_its_simulator_down(tmp_path: Path):
     """--dry-run's sim-vehicle is fly-mission's child: it must not outlive a kill -9."""
     log_dir = tmp_path / "log"

@@ -10,7 +10,15 @@ from link import wire
 from link.capture_policy import CapturePolicy, Chooser, Sample
 from link.capture_step import Miss, pose_errors, sample_of, window_miss
 from link.results import MissingCapture, MissReason
-from link.sequencer import AfterOutage, after_outage, first_pass, revisit, via
+from link.sequencer import (
+    AfterOutage,
+    after_outage,
+    first_pass,
+    join_order,
+    nearest_segment,
+    revisit,
+    via,
+)
 from link.telemetry import VehicleState
 from mission.frames import CloudPose, NedSetpoint
 
@@ -97,3 +105,34 @@ def test_a_camera_miss_keeps_the_camera_s_words() -> None:
     miss = Miss(MissReason.NOT_CONFIRMED, camera="acknowledged, but no confirmation within "
                                                  "2 s", unconfirmed=True)
     assert miss.text() == "acknowledged, but no confirmation within 2 s" and miss.unconfirmed
+
+
+# a path of four rows: along north 2 m, then east 2 m, then down 1 m (NED)
+ROWS = [(0.0, 0.0, -2.0), (2.0, 0.0, -2.0), (2.0, 2.0, -2.0), (2.0, 2.0, -1.0)]
+
+
+def test_nearest_segment_of_a_vehicle_taken_over_in_the_air() -> None:
+    # 0.1 m east of the middle of segment 0-1
+    assert nearest_segment(ROWS, (1.0, 0.1, -2.0)) == pytest.approx((0, 0.1))
+    # hovering at row 2 exactly: the earlier of the two segments that meet there
+    assert nearest_segment(ROWS, (2.0, 2.0, -2.0)) == (1, 0.0)
+    # 0.3 m below the middle of the vertical segment 2-3 in north: 0.3 m off
+    segment, off = nearest_segment(ROWS, (2.3, 2.0, -1.5))
+    assert segment == 2 and off == pytest.approx(0.3)
+    # a one-row path is its own segment
+    assert nearest_segment(ROWS[:1], (0.0, 3.0, -2.0)) == (0, 3.0)
+
+
+def test_join_order_goes_on_then_back_along_the_rows_only() -> None:
+    # killed on segment 1-2 with captures 2 and 3 left: on from row 2
+    assert join_order(1, [2, 3], 4) == [2, 3]
+    # capture 1 left behind (missed earlier) and 3 ahead: on to 3, back to 1
+    assert join_order(1, [1, 3], 4) == [2, 3, 2, 1]
+    # only behind: back from the segment's start
+    assert join_order(2, [1], 4) == [2, 1]
+    # at row 2 (segment 1) with capture 2 still to take: joins at row 2 itself
+    assert join_order(1, [2], 4) == [2]
+    # nothing left: the nearer end, then the flight returns and lands
+    assert join_order(1, [], 4) == [1]
+    for order in (join_order(1, [1, 3], 4), join_order(0, [3], 4)):
+        assert all(abs(a - b) == 1 for a, b in zip(order, order[1:], strict=False))
