@@ -142,10 +142,16 @@ class Sequencer:
             ground_cloud = self.alignment.to_cloud(ground)
             above = CloudPose(ground_cloud.x_m, ground_cloud.y_m, first.z_m,
                               ground_cloud.yaw_rad)
-            self.move(via(ground_cloud), via(above))
-            self.move(via(above), first)
+            legs = [(via(ground_cloud), via(above)), (via(above), first)]
         else:
-            self.move(via(self.alignment.to_cloud(start)), first)
+            legs = [(via(self.alignment.to_cloud(start)), first)]
+        for a, b in legs:
+            while True:
+                try:
+                    self.move(a, b)
+                    break
+                except LinkLost:  # as on the rows: control back where it is, on up the leg
+                    a = self.recover_link(0)
         s.check_battery = True
         s.log.event("takeoff_done", time_s=s.clock.now_s())
 

@@ -1,10 +1,10 @@
 """fly-mission against the real autopilots: ArduPilot Copter SITL and PX4 SIH (issue 9).
 
 Each autopilot gets one SITL with a camera for the flights (mission, Ctrl-C, SIGKILL and
---resume, flown one after the other on the same vehicle, each starting and ending on the
-ground) and one without (the pre-flight refusal). Assertions about where the vehicle was
-are made on the SITL's own telemetry as fly-mission's .tlog recorded it, not on what the
-client concluded. Skips, saying so, when ../shared/sitl is absent.
+--resume in the air, flown one after the other on the same vehicle, each starting and
+ending on the ground) and one without (the pre-flight refusal). Assertions about where
+the vehicle was are made on the SITL's own telemetry as fly-mission's .tlog recorded it,
+not on what the client concluded. Skips, saying so, when ../shared/sitl is absent.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -40,7 +41,6 @@ from tests.integration.sitl import (
     running_sitl,
     set_param,
     skip_without_sitl,
-    wait_disarmed,
 )
 
 pytestmark = [pytest.mark.integration, skip_without_sitl()]
@@ -52,9 +52,6 @@ VEHICLE_YAML = ROOT / "configs" / "vehicle.yaml"
 CAPTURE_ROWS = (1, 2, 3, 4, 5, 6)
 SLOTS = {"ardupilot": (0, 1), "px4": (2, 3)}  # (with camera, without) instance offsets
 
-LOSS_FAILSAFE_LAND = {"ardupilot": ("FS_GCS_ENABLE", 5), "px4": ("COM_OBL_RC_ACT", 4)}
-"""Land when the client goes silent: ArduPilot's GCS failsafe (5 = Land), PX4's offboard-
-loss action (4 = Land)."""
 PLANNED_TOLERANCE_M = {"ardupilot": 0.15, "px4": 0.9}
 """How far the SITL's own telemetry at a capture may be from the planned geometry: a few
 cm on ArduPilot (its SITL hovers within mm); on PX4 SIH the estimate wanders 0.14-0.43 m
@@ -216,15 +213,24 @@ def test_ctrl_c_mid_mission_lands(sitl: Sitl, tmp_path: Path):
     _assert_landed(log_dir)
 
 
-def test_sigkill_then_resume_completes(sitl: Sitl, tmp_path: Path):
-    """The SITL outlives the killed client. Both real autopilots hover on for ever at
-    factory settings (ArduPilot FS_GCS_ENABLE 0 holds the GUIDED target; PX4 holds), and
-    fly-mission refuses an armed vehicle, so the test sets the loss failsafe to Land, as
-    an operator would; --resume then flies only the captures not yet confirmed."""
-    set_param(sitl, *LOSS_FAILSAFE_LAND[sitl.autopilot])
+HOLD_BEFORE_RESUME_S = 10.0
+"""Simulated s between the kill and --resume: PX4 is in Hold (COM_OF_LOSS_T: 4 s at 8x)."""
+LOSS_ACTION_HOLD = {"px4": ("COM_OBL_RC_ACT", 5)}
+"""PX4's factory offboard-loss action (0, position mode) needs RC; without one PX4 lands
+within seconds (SITL: disarmed 8 simulated s after the kill). Hold (5) hovers until
+--resume (seen for 190 simulated s). ArduPilot's GUIDED holds at factory settings."""
+
+
+def test_sigkill_in_the_air_then_resume_takes_the_vehicle_over(sitl: Sitl, tmp_path: Path):
+    """The client dies mid-mission and the vehicle holds in the air (ArduPilot keeps its
+    GUIDED target with FS_GCS_ENABLE 0; PX4 with the offboard-loss action Hold).
+    ``--resume`` connects to the flying vehicle and takes it over: no arming, no
+    take-off, on along the path to the captures not yet logged, each capture once across
+    both sessions, landed and disarmed (the SITL's own telemetry)."""
+    if sitl.autopilot in LOSS_ACTION_HOLD:
+        set_param(sitl, *LOSS_ACTION_HOLD[sitl.autopilot])
     log_dir = tmp_path / "log"
-    config = VEHICLE_YAML
-    client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=config, path=SITL_PATH),
+    client = popen(fly_cmd(log_dir, *_fly_args(sitl), config=VEHICLE_YAML, path=SITL_PATH),
                    stdout=tmp_path / "first.out")
     try:
         wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"
@@ -235,14 +241,22 @@ def test_sigkill_then_resume_completes(sitl: Sitl, tmp_path: Path):
         stop(client)
     first = flight_records(log_dir)
     assert first[-1]["event"] != "session_end", "killed, not ended"
-    done_rows = {r["row"] for r in logged_captures(first)}
-    assert done_rows >= {1, 2}
-    wait_disarmed(sitl, 120)  # the client refuses a vehicle that is already armed
+    assert {r["row"] for r in logged_captures(first)} >= {1, 2}
+    time.sleep(sitl.wall_s(HOLD_BEFORE_RESUME_S))
     resumed = subprocess.run(
-        fly_cmd(log_dir, *_fly_args(sitl), "--resume", str(log_dir), config=config,
+        fly_cmd(log_dir, *_fly_args(sitl), "--resume", str(log_dir), config=VEHICLE_YAML,
                 path=SITL_PATH), cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
     records = flight_records(log_dir)
+    second = records[[i for i, r in enumerate(records) if r["event"] == "session_start"][1]:]
+    events = [r["event"] for r in second]
+    assert "flying_on_connect" in events and "taken_over" in events, events
+    assert "armed_by_client" not in events and "takeoff" not in events, "no second take-off"
+    # in the air when the second session connected, by the SITL's own telemetry
+    track = TlogTrack(read_tlog(log_dir / "flight.tlog"))
+    taken_at = next(r for r in second if r["event"] == "taken_over")["time_s"]
+    height_m = track.samples[0].position[2] - track.at(taken_at).position[2]
+    assert height_m > 1.0, f"still flying when taken over ({height_m:.2f} m up)"
     counts = Counter(r["row"] for r in logged_captures(records))
     assert counts == Counter(CAPTURE_ROWS), f"each capture once across both sessions: {counts}"
     _assert_landed(log_dir)
