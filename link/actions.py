@@ -45,6 +45,8 @@ TAKEOFF_MARGIN_S = 15.0
 """Take-off deadline on top of height / max_speed_v_m_s."""
 ARM_RETRY_S = 1.0
 """Pause between arming attempts while the vehicle refuses (position not ready...)."""
+ARM_HEARTBEAT_WAIT_S = 3.0
+"""Safe stop after an ARM was sent: wait this long for a heartbeat sent after it (1 Hz)."""
 IN_AIR_BELOW_M = 0.2
 """Higher than this above the home point counts as in the air, whatever landed says."""
 
@@ -86,6 +88,7 @@ class Actions:
 
     def __init__(self, session: Session) -> None:
         self.session = session
+        self.arm_sent_s: float | None = None  # vehicle s of the first ARM sent, if any
 
     # ------------------------------------------------------------------ arming and modes
 
@@ -94,6 +97,8 @@ class Actions:
         s = self.session
         v = s.vehicle
         deadline = s.clock.deadline(v.arm_timeout_s)
+        if self.arm_sent_s is None:
+            self.arm_sent_s = s.clock.now_s()
         while True:
             try:
                 s.commander.send(wire.Command.ARM_DISARM, autopilots.arm_params(True),
@@ -291,6 +296,13 @@ class Actions:
         state = s.telemetry.state()
         if s.flavour is None or state.heartbeat_s is None:
             return
+        if not state.armed and self.arm_sent_s is not None:
+            # an ARM whose acks were all lost may have armed it (seen under a starved
+            # host: left armed on the ground): judge from a heartbeat sent after it
+            sent = self.arm_sent_s
+            state = s.telemetry.wait_for(
+                lambda st: st.heartbeat_s is not None and st.heartbeat_s > sent + 1.0,
+                ARM_HEARTBEAT_WAIT_S, poll=s.drain_changes) or s.telemetry.state()
         if not state.armed:
             s.vehicle_left = "on the ground"
             return
