@@ -174,6 +174,11 @@ class Sequencer:
                 points, (st.pose.north_m, st.pose.east_m, st.pose.down_m)
             )[1] <= v.max_cross_track_m
         s.reporter.update(phase="take-over")
+        if after_outage(s.telemetry.state()) is AfterOutage.LANDING:
+            self.hands_off = True  # its failsafe is bringing it down: not interfering
+            s.vehicle_left = "landing (its failsafe)"
+            raise Abort(Outcome.REFUSED, "the vehicle's failsafe is landing it: not taking it "
+                                         "over; --resume again once it has landed")
         state = s.wait(near, TRACK_RECOVER_S)
         if state is None:
             state = s.telemetry.state()
