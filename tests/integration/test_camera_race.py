@@ -1,0 +1,134 @@
+"""The double-photo race of docs/reliability.md, staged exactly over loopback UDP.
+
+A plain pymavlink peer plays a PX4 vehicle with a camera component. The first trigger
+of a capture gets no ack and its shot fails (the failure is reported); the resend of the
+same sequence number is acked and takes image 0, whose confirmation is lost, and a
+re-request of it by index gets nothing. The real ``CameraClient`` (with the real
+``Commander`` and ``Wire``) must log image 0 for the capture and trigger nothing more:
+before the fix it acted on the failure report and took image 1 under a new number.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import pytest
+
+from link import wire
+from link.camera import CameraClient, Confirmation
+from link.commands import Commander
+from link.telemetry import Telemetry
+from tests.integration.conftest import free_udp_port
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+pytestmark = pytest.mark.integration
+TEST_TIMEOUT_S = 30
+M = mavutil.mavlink
+CAMERA = 100
+
+
+class RaceCamera(threading.Thread):
+    """The vehicle side: heartbeats and attitude (the clock), and the camera's answers."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(daemon=True)
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                               source_component=1, dialect="ardupilotmega")
+        self.t0 = time.monotonic()
+        self.images = 0
+        self.shots: list[tuple[int, int]] = []  # (sequence, result)
+        self.first_seq: int | None = None
+        self.first_sends = 0
+        self.done = threading.Event()
+
+    def _ms(self) -> int:
+        return int((time.monotonic() - self.t0) * 1000)
+
+    def _as(self, component: int) -> M.MAVLink:
+        self.conn.mav.srcComponent = component
+        return self.conn.mav
+
+    def _shoot(self, seq: int, ok: bool, confirm: bool) -> None:
+        self.shots.append((seq, int(ok)))
+        index = self.images if ok else -1
+        self.images += int(ok)
+        if confirm or not ok:  # a failure is always reported
+            self._as(CAMERA).camera_image_captured_send(
+                self._ms(), 0, 0, 0, 0, 0, 0, [1.0, 0.0, 0.0, 0.0], index, int(ok), b"")
+
+    def _command(self, msg) -> None:
+        ack = self._as(CAMERA).command_ack_send
+        if msg.command == M.MAV_CMD_IMAGE_START_CAPTURE:
+            seq = int(msg.param4)
+            if self.first_seq is None:
+                self.first_seq = seq
+            if seq == self.first_seq:
+                self.first_sends += 1
+                if self.first_sends == 1:  # its ack is lost; the shot fails
+                    self._shoot(seq, ok=False, confirm=False)
+                elif self.first_sends == 2:  # the resend: acked, image 0, confirmation lost
+                    ack(msg.command, M.MAV_RESULT_ACCEPTED)
+                    self._shoot(seq, ok=True, confirm=False)
+                else:  # later resends of the same number: the photo exists, no new one
+                    ack(msg.command, M.MAV_RESULT_ACCEPTED)
+                return
+            ack(msg.command, M.MAV_RESULT_ACCEPTED)
+            self._shoot(seq, ok=True, confirm=True)
+        elif msg.command == M.MAV_CMD_REQUEST_MESSAGE:
+            ack(msg.command, M.MAV_RESULT_ACCEPTED)
+            if int(msg.param1) == M.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS:
+                self._as(CAMERA).camera_capture_status_send(self._ms(), 0, 0, 0.0, 0, 1e4,
+                                                            self.images)
+            # CAMERA_IMAGE_CAPTURED by index: lost as well (nothing sent)
+        else:
+            ack(msg.command, M.MAV_RESULT_UNSUPPORTED)
+
+    def run(self) -> None:
+        next_beat = next_attitude = 0.0
+        while not self.done.is_set():
+            now = time.monotonic()
+            if now >= next_beat:
+                self._as(1).heartbeat_send(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, 4)
+                self._as(CAMERA).heartbeat_send(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID,
+                                                0, 0, 4)
+                next_beat = now + 1.0
+            if now >= next_attitude:
+                self._as(1).attitude_send(self._ms(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                next_attitude = now + 0.05
+            msg = self.conn.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.01)
+            if msg is not None and msg.target_component in (0, CAMERA):
+                self._command(msg)
+        self.conn.close()
+
+
+def test_resent_trigger_of_a_failed_shot_takes_the_image_and_nothing_more():
+    port = free_udp_port()
+    link = wire.Wire(f"udpin:127.0.0.1:{port}", None)
+    telemetry = Telemetry(link)
+    commander = Commander(link, telemetry.clock, timeout_s=0.5, retries=5)
+    camera = CameraClient(link, commander, telemetry.clock, component_id=CAMERA,
+                          on_autopilot=False, timeout_s=2.0, retries=2, sequence_base=1000)
+    peer = RaceCamera(port)
+    link.start()
+    peer.start()
+    try:
+        deadline = time.monotonic() + 10
+        while telemetry.state().heartbeat_s is None or telemetry.state().time_boot_s is None:
+            assert time.monotonic() < deadline, "the peer was not heard"
+            time.sleep(0.02)
+        link.bind(1, frozenset({1, CAMERA}))
+        assert camera.discover() == 0
+        result = camera.capture(key=0)
+    finally:
+        peer.done.set()
+        peer.join(timeout=2)
+        link.close()
+    assert peer.shots[:2] == [(1001, 0), (1001, 1)], "the race was staged"
+    assert isinstance(result, Confirmation), result
+    assert result.image_index == 0 and result.sequence == 1001
+    assert peer.images == 1, f"the camera took {peer.images} images for one capture"
+    assert len(peer.shots) == 2, peer.shots
