@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
 
 from link import wire
 from link.actions import PRESTREAM_S, Actions
