@@ -146,7 +146,13 @@ class MissionModeFlight(Flight):
                         ) from None
         self.log.event("mission_uploaded", items=len(items), resends=transfer.resends,
                        camera_items=self._camera_seqs, time_s=self.clock.now_s())
-        self._first_image = self.camera.discover()
+        count = self.camera.discover()
+        if flavour.name == "px4":
+            self._first_image = count  # PX4 cameras number images from 0: the next index
+        elif count is not None:
+            # ArduPilot's CAMERA_CAPTURE_STATUS image_count is its last img_idx (from 1):
+            # capture 0's feedback will carry count + 1, every later one counts up
+            self._image_base = count + 1
         self._stream_progress()
         self.actions.set_mode(flavour.control_mode if flavour.name == "ardupilot"
                                 else flavour.hold_mode)
@@ -168,7 +174,8 @@ class MissionModeFlight(Flight):
         self.session.flight_start_s = self.clock.now_s()
         self.commander.send(wire.Command.MISSION_START, params(first_item, 0))
         self.log.event("mission_started", time_s=self.clock.now_s(),
-                       image_base=self._first_image)
+                       image_base=self._first_image if self.session.flavour.name == "px4"
+                       else self._image_base)
         self.session.check_battery = True
 
     # ------------------------------------------------------------------ --resume

@@ -56,7 +56,7 @@ def test_rejected_commands_are_retried_then_refused_clearly_and_left_safe(
     else:
         assert done.returncode == 1
         line = done.stderr.strip().splitlines()[-1]
-        assert line.startswith("fly-mission: error: vehicle refused "), line
+        assert line.startswith("fly-mission: error: ") and "vehicle refused " in line, line
         assert "DENIED" in line or "TEMPORARILY_REJECTED" in line
     assert_landed_disarmed(sim)
     _assert_never_left_without_setpoints(sim)

@@ -145,8 +145,10 @@ def test_ctrl_c_lands_then_resume_restarts_at_the_first_item_not_done(tmp_path: 
     records = _assert_every_capture_once(log_dir, state_log)
     restart = [r for r in records if r["event"] == "mission_restart"]
     assert len(restart) == 1 and restart[0]["seq"] > 1, "started again mid-mission"
-    assert [r for r in records if r["event"] == "preflight_ok"][-1]["wall_time"] < \
-        restart[0]["wall_time"], "the pre-flight checks ran before the restart"
+    order = [r["event"] for r in records]  # the log's own order (wall times tie at 1 ms)
+    last_preflight = len(order) - 1 - order[::-1].index("preflight_ok")
+    assert last_preflight < order.index("mission_restart"), \
+        "the pre-flight checks ran before the restart"
     sim = sim_log(state_log)
     items = [r["seq"] for r in sim if r.get("event") == "mission_item"]
     resumed_at = items.index(restart[0]["seq"], 1)
