@@ -10,6 +10,12 @@ writes it; sessions append, which the format allows).
 
 ``--resume`` reads the capture records back: ``done_capture_rows`` are the rows
 already photographed.
+
+A record is written and flushed to the operating system before ``event`` returns (a
+killed client loses nothing it logged); the fsync that makes it survive a power loss
+runs on a thread of its own, at once. It took 1.5-5 ms per record on the development
+machine, in the flight's own thread: at ``--speedup 100`` each was 0.15-0.5 s of the
+vehicle's clock, 20 s of a 160 s demo flight (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -38,6 +44,12 @@ class FlightLog:
             raise InputError(f"{log_dir}: cannot write the flight log: "
                              f"{error.strerror or error}") from None
         self._lock = threading.Lock()
+        self._dirty = threading.Condition(self._lock)  # written since the last fsync
+        self._unsynced = False
+        self._closing = False
+        self._syncer = threading.Thread(target=self._sync_loop, name="flight-log-fsync",
+                                        daemon=True)
+        self._syncer.start()
 
     @property
     def path(self) -> Path:
@@ -61,13 +73,35 @@ class FlightLog:
                 return record
             self._file.write(line)
             self._file.flush()
-            os.fsync(self._file.fileno())
+            self._unsynced = True
+            self._dirty.notify()
         return record
 
+    def _sync_loop(self) -> None:
+        """fsync whatever was written, as soon as it was written, until close()."""
+        while True:
+            with self._lock:
+                while not self._unsynced and not self._closing:
+                    self._dirty.wait()
+                if self._file.closed or (self._closing and not self._unsynced):
+                    return
+                self._unsynced = False
+                fd = self._file.fileno()
+            try:
+                os.fsync(fd)  # outside the lock: event() goes on writing meanwhile
+            except OSError:
+                pass  # a closed or failing descriptor: close() syncs and reports
+
     def close(self) -> None:
-        """Close the log (later records are dropped)."""
+        """Close the log (later records are dropped), after a last fsync."""
+        with self._lock:
+            self._closing = True
+            self._dirty.notify()
+        self._syncer.join(timeout=5.0)
         with self._lock:
             if not self._file.closed:
+                self._file.flush()
+                os.fsync(self._file.fileno())
                 self._file.close()
 
 

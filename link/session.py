@@ -45,6 +45,9 @@ LINK_HICCUP_WINDOW_S = 5.0
 """...if it ended within this long before the vehicle was seen in its hold mode."""
 HEARTBEAT_PERIOD_S = 1.0
 """Our GCS heartbeat period."""
+PROGRESS_PERIOD_S = 0.1
+"""Wall seconds between updates of the live display (it redraws 4 times a second; the
+waits poll up to 50 times a second)."""
 
 
 class Reporter(Protocol):
@@ -146,6 +149,7 @@ class Session:
         self.in_control = False  # we expect the vehicle in its control mode
         self.vehicle_left = "on the ground"
         self.texts: list[str] = []
+        self._next_progress_wall_s = 0.0
         self._stop_heartbeat = threading.Event()
         self._heartbeat = threading.Thread(target=self._heartbeat_loop, name="gcs-heartbeat",
                                            daemon=True)
@@ -341,7 +345,10 @@ class Session:
                                  lambda: self.telemetry.recent_gap_s(LINK_HICCUP_WINDOW_S))
             if error is not None:
                 raise error
-        self._report_progress(state)
+        now = time.monotonic()
+        if now >= self._next_progress_wall_s:
+            self._next_progress_wall_s = now + PROGRESS_PERIOD_S
+            self._report_progress(state)
 
     def _report_progress(self, state: VehicleState) -> None:
         target = self.stream.current()

@@ -19,6 +19,8 @@ import enum
 import hashlib
 import math
 import os
+import select
+import socket
 import struct
 import threading
 import time
@@ -38,7 +40,7 @@ GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, what QGC and MAVSDK use as a GCS
 AUTOPILOT_COMPONENT_ID = 1
 CAMERA_COMPONENT_IDS = frozenset(range(100, 106))  # MAV_COMP_ID_CAMERA .. CAMERA6
-_READ_POLL_S = 0.05  # the reader thread wakes this often to notice close()
+_READ_POLL_S = 0.05  # the reader thread wakes this often to notice close() (not UDP)
 _TLOG_FLUSH_S = 0.5
 
 
@@ -572,6 +574,8 @@ class Wire:
         self._listeners: list[Callable[[Event], None]] = []
         self._bound: tuple[int, frozenset[int]] | None = None
         self._closed = threading.Event()
+        # close() writes to this to end the reader's select() at once
+        self._wake_r, self._wake_w = socket.socketpair()
         self.stats = WireStats()
         if signing_key is not None:
             self._conn.setup_signing(signing_key, sign_outgoing=True,
@@ -597,8 +601,14 @@ class Wire:
     def close(self) -> None:
         """Stop reading, flush and close the tlog and the connection."""
         self._closed.set()
+        try:
+            self._wake_w.send(b"x")
+        except OSError:
+            pass
         if self._reader.is_alive():
             self._reader.join(timeout=2.0)
+        self._wake_r.close()
+        self._wake_w.close()
         with self._tlog_lock:
             if self._tlog is not None:
                 self._tlog.flush()
@@ -677,6 +687,9 @@ class Wire:
         return data
 
     def _read_loop(self) -> None:
+        if self._udp:
+            self._read_datagrams()
+            return
         conn = self._conn
         while not self._closed.is_set():
             try:
@@ -689,27 +702,59 @@ class Wire:
             if msg is None:
                 self._maybe_flush_tlog()
                 continue
-            if msg.get_type() == "BAD_DATA":
-                self.stats.bad_data += 1
-                continue
-            self.stats.received += 1
-            self._write_tlog(msg.get_msgbuf())
-            if self._udp and self._peer is None and self._last_addr is not None:
-                self._addr_of_system.setdefault(msg.get_srcSystem(), self._last_addr)
-            if self._bound is not None:
-                system_id, comps = self._bound
-                if msg.get_srcSystem() != system_id or msg.get_srcComponent() not in comps:
-                    self.stats.foreign += 1
-                    continue
+            self._handle(msg)
+
+    def _read_datagrams(self) -> None:
+        """UDP: parse each datagram as it comes, block in select() in between.
+
+        pymavlink's ``recv_match`` woke every 25 ms to look for ``close()`` and went
+        through its own matching per message; here the wait is one select() on the
+        socket and on the wake-up pipe ``close()`` writes to (the tlog is flushed at
+        least every _TLOG_FLUSH_S meanwhile).
+        """
+        conn = self._conn
+        watched = [conn.port, self._wake_r]
+        while not self._closed.is_set():
             try:
-                events = _decode(msg)
-            except (AttributeError, ValueError, TypeError, UnicodeDecodeError):
+                msg = conn.recv_msg()  # one datagram (or the rest of the last) parsed
+            except (OSError, ValueError, struct.error, IndexError, TypeError, KeyError,
+                    _mav.MAVError):
                 self.stats.bad_data += 1
                 continue
-            for event in events:
-                for callback in self._listeners:
-                    callback(event)
+            if msg is not None:
+                self._handle(msg)
+                continue
+            # nothing complete: no datagram waiting (or a partial frame, or a datagram
+            # from a stranger); wait for the next one
             self._maybe_flush_tlog()
+            try:
+                select.select(watched, [], [], _TLOG_FLUSH_S)
+            except (OSError, ValueError):
+                return  # closed under us
+
+    def _handle(self, msg) -> None:
+        """Count, log, filter, decode and dispatch one received message."""
+        if msg.get_type() == "BAD_DATA":
+            self.stats.bad_data += 1
+            return
+        self.stats.received += 1
+        self._write_tlog(msg.get_msgbuf())
+        if self._udp and self._peer is None and self._last_addr is not None:
+            self._addr_of_system.setdefault(msg.get_srcSystem(), self._last_addr)
+        if self._bound is not None:
+            system_id, comps = self._bound
+            if msg.get_srcSystem() != system_id or msg.get_srcComponent() not in comps:
+                self.stats.foreign += 1
+                return
+        try:
+            events = _decode(msg)
+        except (AttributeError, ValueError, TypeError, UnicodeDecodeError):
+            self.stats.bad_data += 1
+            return
+        for event in events:
+            for callback in self._listeners:
+                callback(event)
+        self._maybe_flush_tlog()
 
     # -------------------------------------------------------------- tlog
 

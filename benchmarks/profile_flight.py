@@ -1,0 +1,80 @@
+"""Where the flight client's CPU goes: cProfile of every thread of one dry run.
+
+Runs ``fly-mission --dry-run`` in this process (the sim-vehicle is its own process, as
+always) with a cProfile profiler in each thread (the main thread, the MAVLink reader, the
+setpoint stream, the GCS heartbeat), timed by ``time.thread_time`` so that the numbers
+are CPU seconds of that thread, not time spent blocked. Prints the CPU seconds per
+thread and the functions with the most own CPU time over all threads; ``--out FILE``
+also writes the merged pstats for ``python -m pstats`` or snakeviz. Profiling slows
+each Python call down, so read the shares, not the absolute seconds.
+
+    python benchmarks/profile_flight.py --path out/plan/path.csv --speedup 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import pstats
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Profile one dry run and print the summary."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--path", type=Path, default=ROOT / "out" / "plan" / "path.csv",
+                        help="the path.csv to fly (default: out/plan/path.csv, the demo)")
+    parser.add_argument("--config", default=str(ROOT / "configs" / "demo.yaml"))
+    parser.add_argument("--speedup", type=float, default=20.0)
+    parser.add_argument("--top", type=int, default=30, help="functions to list")
+    parser.add_argument("--out", type=Path, default=None, help="write the merged pstats")
+    args = parser.parse_args(argv)
+
+    per_thread: list[tuple[str, cProfile.Profile]] = []
+    original_run = threading.Thread.run
+
+    def profiled_run(self: threading.Thread) -> None:
+        profile = cProfile.Profile(time.thread_time)
+        per_thread.append((self.name, profile))
+        profile.enable()
+        try:
+            original_run(self)
+        finally:
+            profile.disable()
+
+    threading.Thread.run = profiled_run  # type: ignore[method-assign]
+    main_profile = cProfile.Profile(time.thread_time)
+    with tempfile.TemporaryDirectory() as tmp:
+        main_profile.enable()
+        from link import cli  # imports are part of what the client costs
+
+        code = cli.main([str(args.path), "--config", args.config, "--dry-run",
+                         "--speedup", f"{args.speedup:g}", "--log-dir", tmp])
+        main_profile.disable()
+    threading.Thread.run = original_run  # type: ignore[method-assign]
+    print(f"\nexit {code}; CPU seconds per thread (profiled, so inflated):")
+    totals: dict[str, float] = {}
+    for name, profile in [("main", main_profile), *per_thread]:
+        stats = pstats.Stats(profile)
+        key = name.split(" ")[0]
+        totals[key] = totals.get(key, 0.0) + stats.total_tt
+    for name, seconds in sorted(totals.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:24s} {seconds:7.3f}")
+    merged = pstats.Stats(main_profile)
+    for _, profile in per_thread:
+        merged.add(profile)
+    print(f"  {'all':24s} {merged.total_tt:7.3f}\n")
+    merged.sort_stats("tottime").print_stats(args.top)
+    if args.out is not None:
+        merged.dump_stats(args.out)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
