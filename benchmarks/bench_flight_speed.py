@@ -124,10 +124,10 @@ def run_once(tree: Path, path: Path, speedup: float, log_dir: Path) -> dict:
     proc.returncode = os.waitstatus_to_exitcode(status)
     watcher.done.set()
     watcher.join()
-    if proc.returncode != 0:
+    if proc.returncode != 0:  # reported in the table (a failsafe at 100x is a result)
         tail = stderr.decode(errors="replace").strip().splitlines()[-1:]
-        raise SystemExit(f"bench_flight_speed: {tree} at {speedup:g}x exited "
-                         f"{proc.returncode}: {tail}")
+        print(f"bench_flight_speed: {tree} at {speedup:g}x exited {proc.returncode}: "
+              f"{tail}", file=sys.stderr)
     states = _records(log_dir / "sim_state.jsonl")
     flight = _records(log_dir / "flight.jsonl")
     end = flight[-1]
@@ -140,7 +140,9 @@ def run_once(tree: Path, path: Path, speedup: float, log_dir: Path) -> dict:
         "flight_s": (disarmed[-1] - armed[0]) if armed and disarmed else float("nan"),
         "client_cpu_s": total_cpu - watcher.cpu_s, "sim_cpu_s": watcher.cpu_s,
         "flight_cpu_s": end.get("client_cpu_s") or float("nan"),
-        "captures": end.get("captures"), "received": end.get("wire", {}).get("received"),
+        "captures": (end.get("captures") if proc.returncode == 0
+                     else f"{end.get('captures')} exit {proc.returncode}"),
+        "received": end.get("wire", {}).get("received"),
     }
 
 
