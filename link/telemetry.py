@@ -66,6 +66,8 @@ UNUSED_STREAMS: tuple[wire.Stream, ...] = (
     wire.Stream.ODOMETRY, wire.Stream.ALTITUDE, wire.Stream.DISTANCE_SENSOR,
     wire.Stream.ATTITUDE_TARGET, wire.Stream.POSITION_TARGET, wire.Stream.SERVO_OUTPUT,
     wire.Stream.VFR_HUD, wire.Stream.GPS_RAW)
+# Events that often repeat the state unchanged (see Telemetry._on_event).
+_QUIET_EVENTS = (wire.Battery, wire.LandedState, wire.PositionEstimate, wire.Heartbeat)
 # Silences longer than this (vehicle s) are remembered for recent_gap_s.
 _GAP_RECORD_S = 0.2
 # The plot's flown track keeps one pose per this many vehicle seconds.
@@ -240,7 +242,9 @@ class Telemetry:
 
     def _on_event(self, event: wire.Event) -> None:
         with self._cond:
+            before, noted = self._state, len(self._changes)
             self._apply(event)
+            after_gap = False
             if self._heartbeat_wall_s is not None:
                 # any message of the bound vehicle proves the link (the wire drops other
                 # systems): one lost 1 Hz heartbeat on a lossy link is not a lost link
@@ -249,8 +253,14 @@ class Telemetry:
                     gap = now - self._heard_wall_s
                     if gap * self.clock.rate > _GAP_RECORD_S:
                         self._gaps.append((now, gap))
+                        after_gap = True
                 self._heard_wall_s = now
-            self._cond.notify_all()
+            # Waiters look at the state (and at what the other listeners keep): wake them
+            # unless this was a repeat that changed nothing (a battery, landed state or
+            # estimate report as before, a camera's heartbeat: a third of the messages)
+            if (self._state is not before or len(self._changes) != noted or after_gap
+                    or not isinstance(event, _QUIET_EVENTS)):
+                self._cond.notify_all()
 
     def _note(self, kind: str, value: object, severity: int | None = None) -> None:
         self._changes.append(Change(kind, self.clock.now_s(), value, severity))
@@ -291,15 +301,14 @@ class Telemetry:
         elif isinstance(event, wire.LandedState):
             if s.landed != event.landed:
                 self._note("landed", event.landed.name.lower())
-            self._state = replace(s, landed=event.landed)
+                self._state = replace(s, landed=event.landed)
         elif isinstance(event, wire.Battery):
-            self._state = replace(
-                s, battery_percent=(event.percent if event.percent is not None
-                                    else s.battery_percent),
-                battery_voltage_v=(event.voltage_v if event.voltage_v is not None
-                                   else s.battery_voltage_v))
+            percent = event.percent if event.percent is not None else s.battery_percent
+            volts = event.voltage_v if event.voltage_v is not None else s.battery_voltage_v
+            if percent != s.battery_percent or volts != s.battery_voltage_v:
+                self._state = replace(s, battery_percent=percent, battery_voltage_v=volts)
         elif isinstance(event, wire.PositionEstimate):
-            if event.accuracy_m is not None:
+            if event.accuracy_m is not None and event.accuracy_m != s.estimate_accuracy_m:
                 s = self._state = replace(s, estimate_accuracy_m=event.accuracy_m)
             change = self.estimate.offer(event.valid, event.source, self.clock.now_s())
             if change is not None:

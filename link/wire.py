@@ -716,12 +716,16 @@ class Wire:
         watched = [conn.port, self._wake_r]
         while not self._closed.is_set():
             try:
-                msg = conn.recv_msg()  # one datagram (or the rest of the last) parsed
+                # one datagram (or the rest of the last) parsed; mavudp.recv_msg less its
+                # post_message bookkeeping, of which the client needs only the link id
+                msg = conn.mav.parse_char(self._recv_datagram())
             except (OSError, ValueError, struct.error, IndexError, TypeError, KeyError,
                     _mav.MAVError):
                 self.stats.bad_data += 1
                 continue
             if msg is not None:
+                if msg.get_signed():
+                    self._adopt_link_id(msg)
                 self._handle(msg)
                 continue
             # nothing complete: no datagram waiting (or a partial frame, or a datagram
@@ -731,6 +735,16 @@ class Wire:
                 select.select(watched, [], [], _TLOG_FLUSH_S)
             except (OSError, ValueError):
                 return  # closed under us
+
+    def _adopt_link_id(self, msg) -> None:
+        """Sign on the vehicle's link id once it signs with one (as pymavlink's
+        post_message does for the bound vehicle's autopilot)."""
+        conn = self._conn
+        signing = conn.mav.signing
+        if (signing.link_id == 0 and msg.get_link_id() != 0
+                and conn.target_system == msg.get_srcSystem()
+                and conn.target_component == msg.get_srcComponent()):
+            signing.link_id = msg.get_link_id()
 
     def _handle(self, msg) -> None:
         """Count, log, filter, decode and dispatch one received message."""
