@@ -142,24 +142,27 @@ def run_once(tree: Path, path: Path, speedup: float, log_dir: Path) -> dict:
         "flight_cpu_s": end.get("client_cpu_s") or float("nan"),
         "captures": (end.get("captures") if proc.returncode == 0
                      else f"{end.get('captures')} exit {proc.returncode}"),
-        "received": end.get("wire", {}).get("received"),
+        "received": end.get("wire", {}).get("received"), "exit": proc.returncode,
     }
 
 
 def medians(rows: list[dict]) -> dict:
-    """Per-key medians of the numeric fields of several runs at one speed-up."""
-    out = {"speedup": rows[0]["speedup"], "n": len(rows),
+    """Per-key medians of the numeric fields of the completed runs at one speed-up (of
+    all runs when none completed); ``captures`` lists every run's."""
+    done = [r for r in rows if r["exit"] == 0] or rows
+    out = {"speedup": rows[0]["speedup"], "n": len(done),
            "captures": "/".join(str(r["captures"]) for r in rows)}
     for key in ("wall_s", "sim_s", "flight_s", "client_cpu_s", "sim_cpu_s", "flight_cpu_s",
                 "received"):
-        out[key] = statistics.median(r[key] for r in rows)
+        out[key] = statistics.median(r[key] for r in done)
     return out
 
 
 def print_table(title: str, table: list[dict]) -> None:
     """The medians, with the stretch against the first row (the reference)."""
     ref = table[0]
-    print(f"\n{title} (medians of {ref['n']}; stretch against {ref['speedup']:g}x)")
+    print(f"\n{title} (medians of the completed runs, n = {', '.join(str(m['n']) for m in table)}; "
+          f"stretch against {ref['speedup']:g}x)")
     print(f"{'speed-up':>8} {'client CPU s':>12} {'flight CPU s':>12} {'sim CPU s':>9} "
           f"{'T sim s':>8} {'flight s':>8} {'wall s':>7} {'T/wall':>6} {'stretch T':>9} "
           f"{'stretch flight':>14} {'msgs in':>7}  captures")

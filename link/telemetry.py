@@ -16,7 +16,7 @@ import collections
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields
 
 from link import wire
 from link.estimate import EstimateFilter
@@ -28,13 +28,11 @@ _CLOCK_WINDOW_S = 3.0
 _CLOCK_MIN_SPAN_S = 0.3
 # ... or this much of the vehicle's clock in at least _CLOCK_FAST_MIN_SPAN_S of wall time:
 # at 100x, 0.3 s of wall time was 30 s of the vehicle's clock spent waiting before the
-# flight (every speed-up's pre-flight is then as long as at 1x). The rate from 0.03 s of
-# wall time is within a few per cent (0.4 % median, 2.7 % p95, 9.6 % worst of 4,000
-# windows of a 100x dry run's tlog), refined from the growing window at every refresh; the
-# clock's error stays about (wake-up jitter x speed-up) whatever the span, as the offset
-# follows the least-delayed sample.
+# flight. The rate from 0.1 s of wall time is within 0.2 % (median; 0.9 % p95, 3 % worst
+# of 4,000 windows of a 100x dry run's tlog on a loaded machine; 0.03 s: 0.4 / 2.7 / 9.6
+# %), and is refined from the growing window at every refresh.
 _CLOCK_MIN_VEHICLE_SPAN_S = 2.0
-_CLOCK_FAST_MIN_SPAN_S = 0.03
+_CLOCK_FAST_MIN_SPAN_S = 0.1
 _CLOCK_FIRST_SPAN_S = 0.02  # a rough first rate, refined as samples come
 _MIN_RATE, _MAX_RATE = 0.01, 1000.0  # speed-ups beyond these are a broken clock
 _CLOCK_REFRESH_S = 0.1  # wall s between full passes over the window for the offset
@@ -207,6 +205,21 @@ class VehicleState:
         return (vn * vn + ve * ve + vd * vd) ** 0.5
 
 
+_STATE_FIELDS = tuple(f.name for f in fields(VehicleState))
+_STATE_NAMES = frozenset(_STATE_FIELDS)
+
+
+def evolve(state: VehicleState, **changes: object) -> VehicleState:
+    """``dataclasses.replace`` of a VehicleState, at half its cost (no per-field checks,
+    no keyword ``__init__``): the reader thread makes one per message."""
+    if not _STATE_NAMES.issuperset(changes):
+        raise TypeError(f"VehicleState has no field {sorted(set(changes) - _STATE_NAMES)}")
+    new = object.__new__(VehicleState)
+    for name in _STATE_FIELDS:
+        object.__setattr__(new, name, changes[name] if name in changes else getattr(state, name))
+    return new
+
+
 @dataclass(frozen=True, slots=True)
 class Change:
     """A notable change, for the flight log: ``kind`` is mode, armed, landed or text."""
@@ -276,13 +289,13 @@ class Telemetry:
             if s.armed != event.armed:
                 self._note("armed", event.armed)
             self._heartbeat_wall_s = time.monotonic()
-            self._state = replace(s, custom_mode=event.custom_mode, armed=event.armed,
+            self._state = evolve(s, custom_mode=event.custom_mode, armed=event.armed,
                                   heartbeat_s=self.clock.now_s())
         elif isinstance(event, wire.LocalPosition):
             self.clock.sample(event.time_boot_s)
             yaw = self._yaw_rad if self._yaw_rad is not None else 0.0
             pose = NedSetpoint(event.north_m, event.east_m, event.down_m, yaw)
-            self._state = replace(s, time_boot_s=event.time_boot_s, pose=pose,
+            self._state = evolve(s, time_boot_s=event.time_boot_s, pose=pose,
                                   position_time_s=event.time_boot_s,
                                   velocity_m_s=(event.v_north_m_s, event.v_east_m_s,
                                                 event.v_down_m_s))
@@ -294,27 +307,27 @@ class Telemetry:
             pose = s.pose
             if pose is not None:
                 pose = NedSetpoint(pose.north_m, pose.east_m, pose.down_m, event.yaw_rad)
-            self._state = replace(s, time_boot_s=event.time_boot_s, pose=pose)
+            self._state = evolve(s, time_boot_s=event.time_boot_s, pose=pose)
         elif isinstance(event, wire.ClockSample):
             self.clock.sample(event.time_boot_s)
-            self._state = replace(s, time_boot_s=event.time_boot_s)
+            self._state = evolve(s, time_boot_s=event.time_boot_s)
         elif isinstance(event, wire.LandedState):
             if s.landed != event.landed:
                 self._note("landed", event.landed.name.lower())
-                self._state = replace(s, landed=event.landed)
+                self._state = evolve(s, landed=event.landed)
         elif isinstance(event, wire.Battery):
             percent = event.percent if event.percent is not None else s.battery_percent
             volts = event.voltage_v if event.voltage_v is not None else s.battery_voltage_v
             if percent != s.battery_percent or volts != s.battery_voltage_v:
-                self._state = replace(s, battery_percent=percent, battery_voltage_v=volts)
+                self._state = evolve(s, battery_percent=percent, battery_voltage_v=volts)
         elif isinstance(event, wire.PositionEstimate):
             if event.accuracy_m is not None and event.accuracy_m != s.estimate_accuracy_m:
-                s = self._state = replace(s, estimate_accuracy_m=event.accuracy_m)
+                s = self._state = evolve(s, estimate_accuracy_m=event.accuracy_m)
             change = self.estimate.offer(event.valid, event.source, self.clock.now_s())
             if change is not None:
                 if s.estimate_ok is not None:
                     self._note("estimate", change)
-                self._state = replace(s, estimate_ok=change.valid)
+                self._state = evolve(s, estimate_ok=change.valid)
         elif isinstance(event, wire.ParamValue):
             self._params[(event.component_id, event.name)] = event
         elif isinstance(event, wire.StatusText):

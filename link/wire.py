@@ -42,6 +42,7 @@ AUTOPILOT_COMPONENT_ID = 1
 CAMERA_COMPONENT_IDS = frozenset(range(100, 106))  # MAV_COMP_ID_CAMERA .. CAMERA6
 _READ_POLL_S = 0.05  # the reader thread wakes this often to notice close() (not UDP)
 _TLOG_FLUSH_S = 0.5
+_TLOG_STAMP = struct.Struct(">Q")  # a tlog record: microseconds, big-endian, then the frame
 
 
 class Autopilot(enum.Enum):
@@ -777,7 +778,8 @@ class Wire:
             if self._tlog is None:
                 return
             usec = int(time.time() * 1.0e6) & ~3
-            self._tlog.write(struct.pack(">Q", usec) + bytes(buf))
+            self._tlog.write(_TLOG_STAMP.pack(usec))
+            self._tlog.write(buf)
 
     def _maybe_flush_tlog(self) -> None:
         now = time.monotonic()

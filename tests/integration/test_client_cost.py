@@ -18,8 +18,9 @@ import pytest
 from link import wire
 from link.results import FlightOptions
 from link.session import Session
-from link.telemetry import WAIT_POLL_S, Telemetry
+from link.telemetry import WAIT_POLL_S, Telemetry, VehicleState, evolve
 from mission.config import load_vehicle
+from mission.frames import NedSetpoint
 from tests.integration.conftest import free_udp_port, start_sim
 
 pytestmark = pytest.mark.integration
@@ -84,3 +85,14 @@ def test_the_client_hears_only_the_streams_it_asks_for(tmp_path: Path) -> None:
     # 1 BATTERY_STATUS + 2 ESTIMATOR_STATUS + 1 MISSION_CURRENT + 0.5 HOME_POSITION +
     # 2 HEARTBEAT (autopilot, camera) = 30.5 a vehicle second
     assert received / span_s <= 33.0, f"{received / span_s:.1f} messages a vehicle second"
+
+
+def test_evolve_is_replace() -> None:
+    # the reader thread's faster dataclasses.replace: same result, same refusal
+    state = VehicleState(time_boot_s=1.0, armed=True, custom_mode=3, battery_percent=80.0)
+    changed = evolve(state, time_boot_s=2.5, pose=NedSetpoint(1.0, 2.0, -3.0, 0.5))
+    assert changed == dataclasses.replace(state, time_boot_s=2.5,
+                                          pose=NedSetpoint(1.0, 2.0, -3.0, 0.5))
+    assert state.time_boot_s == 1.0 and changed.armed and changed.battery_percent == 80.0
+    with pytest.raises(TypeError):
+        evolve(state, no_such_field=1)
