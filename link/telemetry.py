@@ -64,6 +64,8 @@ UNUSED_STREAMS: tuple[wire.Stream, ...] = (
     wire.Stream.ODOMETRY, wire.Stream.ALTITUDE, wire.Stream.DISTANCE_SENSOR,
     wire.Stream.ATTITUDE_TARGET, wire.Stream.POSITION_TARGET, wire.Stream.SERVO_OUTPUT,
     wire.Stream.VFR_HUD, wire.Stream.GPS_RAW)
+# A burst of this many events wakes the waiters before its end (see Telemetry._on_event).
+_NOTIFY_BURST = 4
 # Events that often repeat the state unchanged (see Telemetry._on_event).
 _QUIET_EVENTS = (wire.Battery, wire.LandedState, wire.PositionEstimate, wire.Heartbeat)
 # Silences longer than this (vehicle s) are remembered for recent_gap_s.
@@ -249,7 +251,9 @@ class Telemetry:
         self._heard_wall_s: float | None = None
         # silences longer than _GAP_RECORD_S: (wall s when it ended, wall s it lasted)
         self._gaps: collections.deque[tuple[float, float]] = collections.deque(maxlen=32)
+        self._unnotified = 0  # events applied since the waiters were last woken
         link.listen(self._on_event)
+        link.listen_idle(self._on_idle)
 
     # ------------------------------------------------------------ updates (reader thread)
 
@@ -273,6 +277,18 @@ class Telemetry:
             # estimate report as before, a camera's heartbeat: a third of the messages)
             if (self._state is not before or len(self._changes) != noted or after_gap
                     or not isinstance(event, _QUIET_EVENTS)):
+                # once the burst has been read (the position and attitude of one tick
+                # come together), or every _NOTIFY_BURST events of a longer one
+                self._unnotified += 1
+                if self._unnotified >= _NOTIFY_BURST:
+                    self._unnotified = 0
+                    self._cond.notify_all()
+
+    def _on_idle(self) -> None:
+        """The reader has read everything waiting: wake the waiters if anything changed."""
+        with self._cond:
+            if self._unnotified:
+                self._unnotified = 0
                 self._cond.notify_all()
 
     def _note(self, kind: str, value: object, severity: int | None = None) -> None:

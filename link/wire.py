@@ -573,6 +573,7 @@ class Wire:
         self._tlog = open(tlog_path, "ab") if tlog_path is not None else None  # noqa: SIM115
         self._tlog_flushed = time.monotonic()
         self._listeners: list[Callable[[Event], None]] = []
+        self._idle_listeners: list[Callable[[], None]] = []
         self._bound: tuple[int, frozenset[int]] | None = None
         self._closed = threading.Event()
         # close() writes to this to end the reader's select() at once
@@ -624,6 +625,16 @@ class Wire:
     def listen(self, callback: Callable[[Event], None]) -> None:
         """Call ``callback(value)`` from the reader thread for every decoded value."""
         self._listeners.append(callback)
+
+    def listen_idle(self, callback: Callable[[], None]) -> None:
+        """Call ``callback()`` from the reader thread after each burst of messages (when
+        no more is waiting on UDP; after every message on other links): a listener can
+        wake its waiters once per burst instead of once per message."""
+        self._idle_listeners.append(callback)
+
+    def _idle(self) -> None:
+        for callback in self._idle_listeners:
+            callback()
 
     def bind(self, system_id: int, component_ids: frozenset[int]) -> None:
         """From now on hear only ``system_id``'s ``component_ids``.
@@ -704,6 +715,7 @@ class Wire:
                 self._maybe_flush_tlog()
                 continue
             self._handle(msg)
+            self._idle()
 
     def _read_datagrams(self) -> None:
         """UDP: parse each datagram as it comes, block in select() in between.
@@ -731,6 +743,7 @@ class Wire:
                 continue
             # nothing complete: no datagram waiting (or a partial frame, or a datagram
             # from a stranger); wait for the next one
+            self._idle()
             self._maybe_flush_tlog()
             try:
                 select.select(watched, [], [], _TLOG_FLUSH_S)
