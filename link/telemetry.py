@@ -16,7 +16,7 @@ import collections
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields
 
 from link import wire
 from link.estimate import EstimateFilter
@@ -26,12 +26,26 @@ from mission.frames import NedSetpoint
 # much it needs before it trusts a rate other than 1.
 _CLOCK_WINDOW_S = 3.0
 _CLOCK_MIN_SPAN_S = 0.3
+# ... or this much of the vehicle's clock in at least _CLOCK_FAST_MIN_SPAN_S of wall time:
+# at 100x, 0.3 s of wall time was 30 s of the vehicle's clock spent waiting before the
+# flight. The rate from 0.1 s of wall time is within 0.2 % (median; 0.9 % p95, 3 % worst
+# of 4,000 windows of a 100x dry run's tlog on a loaded machine; 0.03 s: 0.4 / 2.7 / 9.6
+# %), and is refined from the growing window at every refresh.
+_CLOCK_MIN_VEHICLE_SPAN_S = 2.0
+_CLOCK_FAST_MIN_SPAN_S = 0.1
 _CLOCK_FIRST_SPAN_S = 0.02  # a rough first rate, refined as samples come
 _MIN_RATE, _MAX_RATE = 0.01, 1000.0  # speed-ups beyond these are a broken clock
 _CLOCK_REFRESH_S = 0.1  # wall s between full passes over the window for the offset
 # A wait never ends sooner than this in wall time: no process answers faster than the
 # operating system schedules it, whatever the simulator's speed-up.
 MIN_WALL_WAIT_S = 0.05
+# A wait with nothing heard looks at the time-only part of its condition (a motion's end),
+# and runs its poll (link loss, battery), this often on the vehicle's clock, or every
+# WAIT_POLL_WALL_S of wall time at high speed-ups. It was every 20 ms of wall time at any
+# speed-up: 0.1 vehicle s from 5x up, but 50 idle wake-ups a second at 1x, the largest
+# share of the client's CPU there.
+WAIT_POLL_S = 0.1
+WAIT_POLL_WALL_S = 0.02
 # A local position older than this (vehicle s) no longer counts as a position fix.
 _POSITION_FRESH_S = 1.0
 # Telemetry the client asks for, per second of the vehicle's clock.
@@ -50,6 +64,10 @@ UNUSED_STREAMS: tuple[wire.Stream, ...] = (
     wire.Stream.ODOMETRY, wire.Stream.ALTITUDE, wire.Stream.DISTANCE_SENSOR,
     wire.Stream.ATTITUDE_TARGET, wire.Stream.POSITION_TARGET, wire.Stream.SERVO_OUTPUT,
     wire.Stream.VFR_HUD, wire.Stream.GPS_RAW)
+# A burst of this many events wakes the waiters before its end (see Telemetry._on_event).
+_NOTIFY_BURST = 4
+# Events that often repeat the state unchanged (see Telemetry._on_event).
+_QUIET_EVENTS = (wire.Battery, wire.LandedState, wire.PositionEstimate, wire.Heartbeat)
 # Silences longer than this (vehicle s) are remembered for recent_gap_s.
 _GAP_RECORD_S = 0.2
 # The plot's flown track keeps one pose per this many vehicle seconds.
@@ -95,7 +113,9 @@ class VehicleClockEstimate:
             span = wall_s - first_wall
             if span >= _CLOCK_FIRST_SPAN_S and time_boot_s > first_boot:
                 self._rate = min(_MAX_RATE, max(_MIN_RATE, (time_boot_s - first_boot) / span))
-                self._settled = self._settled or span >= _CLOCK_MIN_SPAN_S
+                self._settled = (self._settled or span >= _CLOCK_MIN_SPAN_S
+                                 or (span >= _CLOCK_FAST_MIN_SPAN_S
+                                     and time_boot_s - first_boot >= _CLOCK_MIN_VEHICLE_SPAN_S))
             # the least delayed sample of the window gives the offset
             self._offset_s = max(b - self._rate * w for w, b in self._samples)
 
@@ -187,6 +207,21 @@ class VehicleState:
         return (vn * vn + ve * ve + vd * vd) ** 0.5
 
 
+_STATE_FIELDS = tuple(f.name for f in fields(VehicleState))
+_STATE_NAMES = frozenset(_STATE_FIELDS)
+
+
+def evolve(state: VehicleState, **changes: object) -> VehicleState:
+    """``dataclasses.replace`` of a VehicleState, at half its cost (no per-field checks,
+    no keyword ``__init__``): the reader thread makes one per message."""
+    if not _STATE_NAMES.issuperset(changes):
+        raise TypeError(f"VehicleState has no field {sorted(set(changes) - _STATE_NAMES)}")
+    new = object.__new__(VehicleState)
+    for name in _STATE_FIELDS:
+        object.__setattr__(new, name, changes[name] if name in changes else getattr(state, name))
+    return new
+
+
 @dataclass(frozen=True, slots=True)
 class Change:
     """A notable change, for the flight log: ``kind`` is mode, armed, landed or text."""
@@ -216,13 +251,17 @@ class Telemetry:
         self._heard_wall_s: float | None = None
         # silences longer than _GAP_RECORD_S: (wall s when it ended, wall s it lasted)
         self._gaps: collections.deque[tuple[float, float]] = collections.deque(maxlen=32)
+        self._unnotified = 0  # events applied since the waiters were last woken
         link.listen(self._on_event)
+        link.listen_idle(self._on_idle)
 
     # ------------------------------------------------------------ updates (reader thread)
 
     def _on_event(self, event: wire.Event) -> None:
         with self._cond:
+            before, noted = self._state, len(self._changes)
             self._apply(event)
+            after_gap = False
             if self._heartbeat_wall_s is not None:
                 # any message of the bound vehicle proves the link (the wire drops other
                 # systems): one lost 1 Hz heartbeat on a lossy link is not a lost link
@@ -231,8 +270,26 @@ class Telemetry:
                     gap = now - self._heard_wall_s
                     if gap * self.clock.rate > _GAP_RECORD_S:
                         self._gaps.append((now, gap))
+                        after_gap = True
                 self._heard_wall_s = now
-            self._cond.notify_all()
+            # Waiters look at the state (and at what the other listeners keep): wake them
+            # unless this was a repeat that changed nothing (a battery, landed state or
+            # estimate report as before, a camera's heartbeat: a third of the messages)
+            if (self._state is not before or len(self._changes) != noted or after_gap
+                    or not isinstance(event, _QUIET_EVENTS)):
+                # once the burst has been read (the position and attitude of one tick
+                # come together), or every _NOTIFY_BURST events of a longer one
+                self._unnotified += 1
+                if self._unnotified >= _NOTIFY_BURST:
+                    self._unnotified = 0
+                    self._cond.notify_all()
+
+    def _on_idle(self) -> None:
+        """The reader has read everything waiting: wake the waiters if anything changed."""
+        with self._cond:
+            if self._unnotified:
+                self._unnotified = 0
+                self._cond.notify_all()
 
     def _note(self, kind: str, value: object, severity: int | None = None) -> None:
         self._changes.append(Change(kind, self.clock.now_s(), value, severity))
@@ -248,13 +305,13 @@ class Telemetry:
             if s.armed != event.armed:
                 self._note("armed", event.armed)
             self._heartbeat_wall_s = time.monotonic()
-            self._state = replace(s, custom_mode=event.custom_mode, armed=event.armed,
+            self._state = evolve(s, custom_mode=event.custom_mode, armed=event.armed,
                                   heartbeat_s=self.clock.now_s())
         elif isinstance(event, wire.LocalPosition):
             self.clock.sample(event.time_boot_s)
             yaw = self._yaw_rad if self._yaw_rad is not None else 0.0
             pose = NedSetpoint(event.north_m, event.east_m, event.down_m, yaw)
-            self._state = replace(s, time_boot_s=event.time_boot_s, pose=pose,
+            self._state = evolve(s, time_boot_s=event.time_boot_s, pose=pose,
                                   position_time_s=event.time_boot_s,
                                   velocity_m_s=(event.v_north_m_s, event.v_east_m_s,
                                                 event.v_down_m_s))
@@ -266,28 +323,27 @@ class Telemetry:
             pose = s.pose
             if pose is not None:
                 pose = NedSetpoint(pose.north_m, pose.east_m, pose.down_m, event.yaw_rad)
-            self._state = replace(s, time_boot_s=event.time_boot_s, pose=pose)
+            self._state = evolve(s, time_boot_s=event.time_boot_s, pose=pose)
         elif isinstance(event, wire.ClockSample):
             self.clock.sample(event.time_boot_s)
-            self._state = replace(s, time_boot_s=event.time_boot_s)
+            self._state = evolve(s, time_boot_s=event.time_boot_s)
         elif isinstance(event, wire.LandedState):
             if s.landed != event.landed:
                 self._note("landed", event.landed.name.lower())
-            self._state = replace(s, landed=event.landed)
+                self._state = evolve(s, landed=event.landed)
         elif isinstance(event, wire.Battery):
-            self._state = replace(
-                s, battery_percent=(event.percent if event.percent is not None
-                                    else s.battery_percent),
-                battery_voltage_v=(event.voltage_v if event.voltage_v is not None
-                                   else s.battery_voltage_v))
+            percent = event.percent if event.percent is not None else s.battery_percent
+            volts = event.voltage_v if event.voltage_v is not None else s.battery_voltage_v
+            if percent != s.battery_percent or volts != s.battery_voltage_v:
+                self._state = evolve(s, battery_percent=percent, battery_voltage_v=volts)
         elif isinstance(event, wire.PositionEstimate):
-            if event.accuracy_m is not None:
-                s = self._state = replace(s, estimate_accuracy_m=event.accuracy_m)
+            if event.accuracy_m is not None and event.accuracy_m != s.estimate_accuracy_m:
+                s = self._state = evolve(s, estimate_accuracy_m=event.accuracy_m)
             change = self.estimate.offer(event.valid, event.source, self.clock.now_s())
             if change is not None:
                 if s.estimate_ok is not None:
                     self._note("estimate", change)
-                self._state = replace(s, estimate_ok=change.valid)
+                self._state = evolve(s, estimate_ok=change.valid)
         elif isinstance(event, wire.ParamValue):
             self._params[(event.component_id, event.name)] = event
         elif isinstance(event, wire.StatusText):
@@ -302,6 +358,8 @@ class Telemetry:
 
     def drain_changes(self) -> list[Change]:
         """Changes since the last call, oldest first."""
+        if not self._changes:
+            return []  # the usual case, without the lock (a deque's length is atomic)
         with self._cond:
             out = list(self._changes)
             self._changes.clear()
@@ -382,7 +440,13 @@ class Telemetry:
                     return state
                 if deadline.expired():
                     return None
-                self._cond.wait(timeout=min(0.02, max(0.001, self.clock.wall_for(
-                    deadline.remaining_s()))))
+                left_wall_s = self.clock.wall_for(deadline.remaining_s())
+                self._cond.wait(timeout=min(self._poll_wall_s(), max(0.001, left_wall_s)))
             if poll is not None:
                 poll()
+
+    def _poll_wall_s(self) -> float:
+        """Longest wall time a wait sleeps without a message: WAIT_POLL_S of the vehicle's
+        clock, and never more than WAIT_POLL_WALL_S unless the vehicle's clock runs slower
+        than the wall's (a message wakes a wait at once in any case)."""
+        return max(WAIT_POLL_WALL_S, self.clock.wall_for(WAIT_POLL_S))

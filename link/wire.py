@@ -19,6 +19,8 @@ import enum
 import hashlib
 import math
 import os
+import select
+import socket
 import struct
 import threading
 import time
@@ -40,8 +42,9 @@ AUTOPILOT_COMPONENT_ID = 1
 CAMERA_COMPONENT_IDS = frozenset(range(100, 106))  # MAV_COMP_ID_CAMERA .. CAMERA6
 GIMBAL_COMPONENT_IDS = frozenset({_mav.MAV_COMP_ID_GIMBAL, *range(_mav.MAV_COMP_ID_GIMBAL2,
                                                                    _mav.MAV_COMP_ID_GIMBAL6 + 1)})
-_READ_POLL_S = 0.05  # the reader thread wakes this often to notice close()
+_READ_POLL_S = 0.05  # the reader thread wakes this often to notice close() (not UDP)
 _TLOG_FLUSH_S = 0.5
+_TLOG_STAMP = struct.Struct(">Q")  # a tlog record: microseconds, big-endian, then the frame
 
 
 class Autopilot(enum.Enum):
@@ -660,8 +663,11 @@ class Wire:
         self._tlog = open(tlog_path, "ab") if tlog_path is not None else None  # noqa: SIM115
         self._tlog_flushed = time.monotonic()
         self._listeners: list[Callable[[Event], None]] = []
+        self._idle_listeners: list[Callable[[], None]] = []
         self._bound: tuple[int, frozenset[int]] | None = None
         self._closed = threading.Event()
+        # close() writes to this to end the reader's select() at once
+        self._wake_r, self._wake_w = socket.socketpair()
         self.stats = WireStats()
         if signing_key is not None:
             self._conn.setup_signing(signing_key, sign_outgoing=True,
@@ -687,8 +693,14 @@ class Wire:
     def close(self) -> None:
         """Stop reading, flush and close the tlog and the connection."""
         self._closed.set()
+        try:
+            self._wake_w.send(b"x")
+        except OSError:
+            pass
         if self._reader.is_alive():
             self._reader.join(timeout=2.0)
+        self._wake_r.close()
+        self._wake_w.close()
         with self._tlog_lock:
             if self._tlog is not None:
                 self._tlog.flush()
@@ -703,6 +715,16 @@ class Wire:
     def listen(self, callback: Callable[[Event], None]) -> None:
         """Call ``callback(value)`` from the reader thread for every decoded value."""
         self._listeners.append(callback)
+
+    def listen_idle(self, callback: Callable[[], None]) -> None:
+        """Call ``callback()`` from the reader thread after each burst of messages (when
+        no more is waiting on UDP; after every message on other links): a listener can
+        wake its waiters once per burst instead of once per message."""
+        self._idle_listeners.append(callback)
+
+    def _idle(self) -> None:
+        for callback in self._idle_listeners:
+            callback()
 
     def bind(self, system_id: int, component_ids: frozenset[int]) -> None:
         """From now on hear only ``system_id``'s ``component_ids``.
@@ -767,6 +789,9 @@ class Wire:
         return data
 
     def _read_loop(self) -> None:
+        if self._udp:
+            self._read_datagrams()
+            return
         conn = self._conn
         while not self._closed.is_set():
             try:
@@ -779,27 +804,75 @@ class Wire:
             if msg is None:
                 self._maybe_flush_tlog()
                 continue
-            if msg.get_type() == "BAD_DATA":
-                self.stats.bad_data += 1
-                continue
-            self.stats.received += 1
-            self._write_tlog(msg.get_msgbuf())
-            if self._udp and self._peer is None and self._last_addr is not None:
-                self._addr_of_system.setdefault(msg.get_srcSystem(), self._last_addr)
-            if self._bound is not None:
-                system_id, comps = self._bound
-                if msg.get_srcSystem() != system_id or msg.get_srcComponent() not in comps:
-                    self.stats.foreign += 1
-                    continue
+            self._handle(msg)
+            self._idle()
+
+    def _read_datagrams(self) -> None:
+        """UDP: parse each datagram as it comes, block in select() in between.
+
+        pymavlink's ``recv_match`` woke every 25 ms to look for ``close()`` and went
+        through its own matching per message; here the wait is one select() on the
+        socket and on the wake-up pipe ``close()`` writes to (the tlog is flushed at
+        least every _TLOG_FLUSH_S meanwhile).
+        """
+        conn = self._conn
+        watched = [conn.port, self._wake_r]
+        while not self._closed.is_set():
             try:
-                events = _decode(msg)
-            except (AttributeError, ValueError, TypeError, UnicodeDecodeError):
+                # one datagram (or the rest of the last) parsed; mavudp.recv_msg less its
+                # post_message bookkeeping, of which the client needs only the link id
+                msg = conn.mav.parse_char(self._recv_datagram())
+            except (OSError, ValueError, struct.error, IndexError, TypeError, KeyError,
+                    _mav.MAVError):
                 self.stats.bad_data += 1
                 continue
-            for event in events:
-                for callback in self._listeners:
-                    callback(event)
+            if msg is not None:
+                if msg.get_signed():
+                    self._adopt_link_id(msg)
+                self._handle(msg)
+                continue
+            # nothing complete: no datagram waiting (or a partial frame, or a datagram
+            # from a stranger); wait for the next one
+            self._idle()
             self._maybe_flush_tlog()
+            try:
+                select.select(watched, [], [], _TLOG_FLUSH_S)
+            except (OSError, ValueError):
+                return  # closed under us
+
+    def _adopt_link_id(self, msg) -> None:
+        """Sign on the vehicle's link id once it signs with one (as pymavlink's
+        post_message does for the bound vehicle's autopilot)."""
+        conn = self._conn
+        signing = conn.mav.signing
+        if (signing.link_id == 0 and msg.get_link_id() != 0
+                and conn.target_system == msg.get_srcSystem()
+                and conn.target_component == msg.get_srcComponent()):
+            signing.link_id = msg.get_link_id()
+
+    def _handle(self, msg) -> None:
+        """Count, log, filter, decode and dispatch one received message."""
+        if msg.get_type() == "BAD_DATA":
+            self.stats.bad_data += 1
+            return
+        self.stats.received += 1
+        self._write_tlog(msg.get_msgbuf())
+        if self._udp and self._peer is None and self._last_addr is not None:
+            self._addr_of_system.setdefault(msg.get_srcSystem(), self._last_addr)
+        if self._bound is not None:
+            system_id, comps = self._bound
+            if msg.get_srcSystem() != system_id or msg.get_srcComponent() not in comps:
+                self.stats.foreign += 1
+                return
+        try:
+            events = _decode(msg)
+        except (AttributeError, ValueError, TypeError, UnicodeDecodeError):
+            self.stats.bad_data += 1
+            return
+        for event in events:
+            for callback in self._listeners:
+                callback(event)
+        self._maybe_flush_tlog()
 
     # -------------------------------------------------------------- tlog
 
@@ -808,7 +881,8 @@ class Wire:
             if self._tlog is None:
                 return
             usec = int(time.time() * 1.0e6) & ~3
-            self._tlog.write(struct.pack(">Q", usec) + bytes(buf))
+            self._tlog.write(_TLOG_STAMP.pack(usec))
+            self._tlog.write(buf)
 
     def _maybe_flush_tlog(self) -> None:
         now = time.monotonic()
