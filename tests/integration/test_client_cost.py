@@ -55,7 +55,10 @@ def test_the_client_hears_only_the_streams_it_asks_for(tmp_path: Path) -> None:
     speedup = 10.0
     port = free_udp_port()
     with start_sim(["--link", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
-                    "--estimate-delay", "0", "--state-log-rate", "0"]):
+                    "--estimate-delay", "0", "--state-log-rate", "0",
+                    # a MAVLink gimbal device streams its attitude (10 Hz) and heartbeat
+                    # unasked, whatever the client asks: not what this test counts
+                    "--no-gimbal"]):
         vehicle = dataclasses.replace(VEHICLE, connect_timeout_s=20.0)
         options = FlightOptions(connection=f"udpin:127.0.0.1:{port}", log_dir=tmp_path)
         session = Session(vehicle, options)
