@@ -220,8 +220,10 @@ class GimbalManager:
         elif command == PITCHYAW:
             flags = int(p[4]) if _finite(p[4]) else 0
             if flags & RETRACT:
-                pass  # "not implemented in ControlData" (input_mavlink.cpp)
-            elif flags & NEUTRAL:
+                # acked and ignored, as PX4 1.15 does ("not implemented in ControlData",
+                # input_mavlink.cpp): the gimbal stays where it points
+                return M.MAV_RESULT_ACCEPTED
+            if flags & NEUTRAL:
                 self._point_deg(0.0, 0.0, False)
             else:  # NaN angles count as 0; rates are overwritten by the angle each update
                 self._point_deg(p[0] if _finite(p[0]) else 0.0, p[1] if _finite(p[1]) else 0.0,

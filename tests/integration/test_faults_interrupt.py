@@ -41,6 +41,18 @@ TEST_TIMEOUT_S = 60
 SPEEDUP = 10  # wider windows to hit each phase
 
 
+def _fly_and_kill_after_the_second_capture(tmp_path: Path, log_dir: Path, link: str) -> None:
+    """Fly the small path and SIGKILL the client once its second capture is logged."""
+    client = popen(fly_cmd(log_dir, "--link", link), stdout=tmp_path / "first.out")
+    try:
+        wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"
+                                   and r["index"] == 1), 25, "the second capture")
+        os.kill(client.pid, signal.SIGKILL)
+        client.wait(timeout=5)
+    finally:
+        stop(client)
+
+
 def test_sigkill_leaves_a_valid_log_and_resume_flies_only_the_missing(tmp_path: Path):
     """The test runs sim-vehicle itself, so the vehicle outlives the killed client (its
     failsafe holds, then lands it), and the resumed session flies the same vehicle and
@@ -52,14 +64,7 @@ def test_sigkill_leaves_a_valid_log_and_resume_flies_only_the_missing(tmp_path: 
     sim = popen(sim_cmd(port, state_log, "--seed", "4", speedup=SPEEDUP))
     link = f"udpin:127.0.0.1:{port}"
     try:
-        client = popen(fly_cmd(log_dir, "--link", link), stdout=tmp_path / "first.out")
-        try:
-            wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"
-                                       and r["index"] == 1), 25, "the second capture")
-            os.kill(client.pid, signal.SIGKILL)
-            client.wait(timeout=5)
-        finally:
-            stop(client)
+        _fly_and_kill_after_the_second_capture(tmp_path, log_dir, link)
         first = flight_records(log_dir)  # every line parses: nothing torn
         assert first[-1]["event"] != "session_end", "killed, not ended"
         done_rows = [r["row"] for r in logged_captures(first)]
@@ -99,14 +104,7 @@ def test_sigkill_in_the_air_then_resume_takes_the_vehicle_over(tmp_path: Path):
                         speedup=SPEEDUP))
     link = f"udpin:127.0.0.1:{port}"
     try:
-        client = popen(fly_cmd(log_dir, "--link", link), stdout=tmp_path / "first.out")
-        try:
-            wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"
-                                       and r["index"] == 1), 25, "the second capture")
-            os.kill(client.pid, signal.SIGKILL)
-            client.wait(timeout=5)
-        finally:
-            stop(client)
+        _fly_and_kill_after_the_second_capture(tmp_path, log_dir, link)
         killed_at = states(sim_log(state_log))[-1]["t_s"]
         # the vehicle noticed: its failsafe holds it in the air
         wait_until(lambda: (lambda s: bool(s) and s[-1]["mode"] == "LOITER")(
