@@ -66,9 +66,13 @@ def test_rejected_commands_are_retried_then_refused_clearly_and_left_safe(
 def test_low_battery_stops_capturing_returns_to_start_and_lands(tmp_path: Path):
     """A fast-draining battery (--battery-sag) crosses battery_min_percent mid-mission:
     capturing stops, the vehicle returns to the start and lands; the captures taken so
-    far are in the log, each once."""
+    far are in the log, each once.
+
+    An ideal vehicle (--ideal): "back at the start" is judged on the true landing point
+    within 0.3 m, and the PX4 flavour's GNSS-like wander (0.2-0.4 m) alone exceeded that
+    once in a fresh-clone CI run (0.33 m)."""
     config = vehicle_config(tmp_path, battery_min_percent=95.0)
-    done, log_dir = fly(tmp_path, *dry("--battery-sag", seed=1), config=config)
+    done, log_dir = fly(tmp_path, *dry("--battery-sag", seed=1, ideal=True), config=config)
     assert done.returncode == 1, done.stderr
     assert "battery low" in done.stderr
     records = flight_records(log_dir)
