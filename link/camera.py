@@ -69,6 +69,7 @@ class Missing:
     attempts: int
     reason: str
     unconfirmed: bool = False  # the last trigger's outcome is unknown: the image may exist
+    sequence: int | None = None  # unconfirmed: the number that image would carry
 
 
 _SEQUENCE_SPAN = 2 ** 22
@@ -336,7 +337,8 @@ class CameraClient:
             if done is not None:
                 return done
         return Missing(attempts=self.retries + 1, reason="; ".join(reasons[-2:]),
-                       unconfirmed=pending.open)
+                       unconfirmed=pending.open,
+                       sequence=pending.sequence if pending.open else None)
 
     def _settle(self, pending: _Pending, attempt: int) -> Confirmation | None:
         """Let the open trigger settle, then find out whether it took an image.

@@ -50,6 +50,7 @@ class Miss:
     best_m: float = math.inf  # the best score seen in the window
     camera: str = ""  # NOT_CONFIRMED: what the camera's attempts ended with
     unconfirmed: bool = False  # NOT_CONFIRMED: triggered and acked, the image may exist
+    sequence: int | None = None  # unconfirmed: the trigger's number the image would carry
     pitch_rad: float = 0.0  # GIMBAL_NOT_SETTLED: the planned pitch
     measured_rad: float | None = None  # GIMBAL_NOT_SETTLED: the gimbal's last report
     pitch_tolerance_rad: float = 0.0  # GIMBAL_NOT_SETTLED: the pitch error it allowed
@@ -186,7 +187,8 @@ class CaptureStep:
             s.camera.abandon()
             self.record_missing(k, row_index, Miss(MissReason.NOT_CONFIRMED,
                                                    camera=result.reason,
-                                                   unconfirmed=result.unconfirmed))
+                                                   unconfirmed=result.unconfirmed,
+                                                   sequence=result.sequence))
             return
         planned = row_pose(row)
         actual = self.alignment.to_cloud(state.pose)
@@ -234,7 +236,8 @@ class CaptureStep:
         reason = miss.text()
         self.missing.append(MissingCapture(k, row_index, reason, miss.unconfirmed, miss.kind))
         s.log.event("capture_missing", index=k, row=row_index, kind=miss.kind.value,
-                    reason=reason, unconfirmed=miss.unconfirmed, time_s=s.clock.now_s())
+                    reason=reason, unconfirmed=miss.unconfirmed, time_s=s.clock.now_s(),
+                    **({} if miss.sequence is None else {"sequence": miss.sequence}))
         s.note(f"capture {k + 1} (row {row_index}) missing: {reason}", 4)
         if s.vehicle.on_missing_capture == "abort":
             raise Abort(Outcome.INCOMPLETE, f"capture {k + 1} (row {row_index}) missing "

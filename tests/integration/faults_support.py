@@ -146,13 +146,46 @@ def assert_each_capture_once(records: list[dict], rows: Sequence[int] = SMALL_PA
     assert all(n == 1 for n in counts.values()), f"a row logged twice: {counts}"
 
 
+def unconfirmed_rows(records: list[dict]) -> dict[int, int | None]:
+    """Rows the client reported triggered with an unknown outcome (the camera may hold
+    their image) and never captured afterwards: row -> the trigger's sequence number (None
+    where the log has none, e.g. mission mode)."""
+    captured = {r["row"] for r in logged_captures(records)}
+    rows: dict[int, int | None] = {}
+    for r in records:
+        if r.get("row") in captured:
+            continue
+        if r["event"] == "capture_unconfirmed" or (r["event"] == "capture_missing"
+                                                   and r.get("unconfirmed")):
+            rows[r["row"]] = r.get("sequence", rows.get(r["row"]))
+    return rows
+
+
 def assert_no_image_twice(sim: list[dict], records: list[dict]) -> None:
-    """One image per confirmed capture: the camera took no extra photograph."""
+    """No photograph the client cannot account for, and none taken twice.
+
+    Every logged capture is a distinct image the camera took; an image nobody logged is
+    allowed only for a row the client reported unconfirmed (the flight ended, or the
+    capture was given up, before its outcome was known), at most one per such row, and it
+    carries that row's last trigger number where both logs have one."""
     taken = images_taken(sim)
     logged = logged_captures(records)
-    assert len(taken) == len(logged), (
-        f"camera took {len(taken)} images for {len(logged)} logged captures")
-    assert sorted(r["image_index"] for r in taken) == sorted(r["image_index"] for r in logged)
+    indices = [r["image_index"] for r in logged]
+    assert len(set(indices)) == len(indices), f"two captures logged one image: {indices}"
+    by_index = {r["image_index"]: r for r in taken}
+    assert set(indices) <= set(by_index), (
+        f"logged images {sorted(set(indices) - set(by_index))} were never taken")
+    extra = [r for r in taken if r["image_index"] not in set(indices)]
+    open_rows = unconfirmed_rows(records)
+    assert len(extra) <= len(open_rows), (
+        f"camera took {len(taken)} images for {len(logged)} logged captures and "
+        f"{len(open_rows)} reported unconfirmed (rows {sorted(open_rows)})")
+    numbers = set(open_rows.values())
+    if None not in numbers:
+        for image in extra:
+            assert image["seq"] is None or image["seq"] in numbers, (
+                f"image {image['image_index']} (sequence {image['seq']}) belongs to no "
+                f"unconfirmed row: {open_rows}")
 
 
 # ------------------------------------------------------------------ processes
@@ -205,5 +238,6 @@ __all__ = ["EXIT_INTERRUPTED", "ROOT", "SMALL_PATH", "SPEEDUP", "VEHICLE_YAML",
            "assert_never_airborne_without_control", "assert_no_image_twice", "children_of",
            "dry", "final_state", "flight_records", "fly", "fly_cmd", "free_udp_port",
            "images_taken", "log_has", "logged_captures", "pid_alive", "popen",
-           "sim_cmd", "sim_events", "sim_log", "states", "stop", "vehicle_config",
+           "sim_cmd", "sim_events", "sim_log", "states", "stop", "unconfirmed_rows",
+           "vehicle_config",
            "wait_until"]

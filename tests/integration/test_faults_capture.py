@@ -162,7 +162,7 @@ def test_missing_captures_get_a_second_chance_before_home(tmp_path: Path):
 def test_lost_confirmations_and_outages_never_double_a_photo(tmp_path: Path, seed: int):
     """Confirmations lost by the camera (p = 0.5) and two 2.5 s link outages across the
     capture rows, with packet loss: each capture row is logged once and the camera holds
-    exactly one image per logged capture."""
+    one image per logged capture, plus at most one for a row reported unconfirmed."""
     done, log_dir = fly(tmp_path, *dry("--camera-fail", "0.5", "--loss", "0.1",
                                        "--outage", "21:2.5", "--outage", "29:2.5", seed=seed))
     records = flight_records(log_dir)
@@ -174,9 +174,11 @@ def test_lost_confirmations_and_outages_never_double_a_photo(tmp_path: Path, see
                - {r["row"] for r in logged_captures(records)})
     captured = sorted({r["row"] for r in logged_captures(records)})
     assert_each_capture_once(records, rows=captured)
-    if records[-1]["outcome"] != "link_lost":
+    if records[-1]["outcome"] not in ("link_lost", "refused"):
         # only the vehicle's own failsafe (an outage during the climb on a loaded
-        # machine: the outages are on the simulator's clock) may leave rows unflown
+        # machine: the outages are on the simulator's clock) or a vehicle that stopped
+        # answering mode changes (a client starved at 20x: PX4's offboard-loss hold)
+        # may leave rows unflown
         assert captured == [r for r in (1, 2, 3, 4) if r not in missing], records[-1]
     assert_landed_disarmed(sim)
     if done.returncode == 0:
