@@ -34,6 +34,7 @@ capture_tolerance_m: 0.35     # allowed error where path.csv has no tolerance_m 
 capture_latency_s: 0.15       # trigger to exposure: speed x this is added to the error
 expected_hover_error_m: 0.2   # this vehicle's hover error (PX4 SIH ~0.2 m); warns on tight plans
 capture_passes: 1             # revisits of missing captures before returning home
+revisit_window_s: 24.0        # capture window on a revisit (the flight back cost ~200 s)
 setpoint_feed_forward: acceleration  # none, velocity or acceleration (with position and yaw)
 max_jerk_m_s3: 2.0            # jerk limit of the setpoint motion (null: none, the trapezoid)
 max_accel_v_m_s2: 0.5         # vertical part of the acceleration (null: max_accel_m_s2 alone)

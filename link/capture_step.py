@@ -2,10 +2,12 @@
 
 At a capture row the setpoint holds the planned pose for ``hold_s``, then the capture
 window (``link.capture_policy``) picks the best moment: the smallest measured error and
-speed within the row's tolerance. The camera is triggered there and its confirmation
-awaited (``link.camera``). The capture is logged with the pose the vehicle reported at
-the trigger, or recorded missing with a ``Miss``: a ``MissReason`` and the numbers its
-one line for people is made from (no failure reason is a free string here).
+speed within the row's tolerance (or its per-axis margins: the error's components in the
+planned camera's axes, ``mission.frames.view_offset``, each against its own). The camera
+is triggered there and its confirmation awaited (``link.camera``). The capture is logged
+with the pose the vehicle reported at the trigger, or recorded missing with a ``Miss``: a
+``MissReason`` and the numbers its one line for people is made from (no failure reason
+is a free string here).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from link.gimbal import Pointing
 from link.results import CaptureRecord, MissingCapture, MissReason, Outcome
 from link.session import Abort, Session, ned_distance_m
 from link.telemetry import VehicleState
-from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
+from mission.frames import Alignment, CloudPose, NedSetpoint, ViewOffset, view_offset, wrap_pi
 from mission.path import MissionPath, PathRow
 
 CAPTURE_WAIT_MARGIN_S = 2.0
@@ -48,6 +50,7 @@ class Miss:
     tolerance_m: float = 0.0  # the position error it allowed
     max_yaw_rad: float = 0.0  # the yaw error it allowed
     best_m: float = math.inf  # the best score seen in the window
+    best_use: float | None = None  # the least share of the margins seen (per-axis rows)
     camera: str = ""  # NOT_CONFIRMED: what the camera's attempts ended with
     unconfirmed: bool = False  # NOT_CONFIRMED: triggered and acked, the image may exist
     pitch_rad: float = 0.0  # GIMBAL_NOT_SETTLED: the planned pitch
@@ -59,9 +62,11 @@ class Miss:
         if self.kind is MissReason.NO_POSITION:
             return f"no position from the vehicle during the {self.window_s:g} s window"
         if self.kind is MissReason.OUT_OF_TOLERANCE:
+            use = ("" if self.best_use is None else
+                   f", {100 * self.best_use:.0f} % of its per-axis margins")
             return (f"never within the tolerance of {self.tolerance_m:.2f} m (yaw within "
                     f"{math.degrees(self.max_yaw_rad):.1f} deg) during the "
-                    f"{self.window_s:g} s window; best {self.best_m:.2f} m")
+                    f"{self.window_s:g} s window; best {self.best_m:.2f} m{use}")
         if self.kind is MissReason.GIMBAL_NOT_SETTLED:
             where = ("no gimbal attitude report" if self.measured_rad is None else
                      f"gimbal at {math.degrees(self.measured_rad):.1f} deg")
@@ -79,17 +84,47 @@ def window_miss(chooser: Chooser) -> Miss:
         return Miss(MissReason.NO_POSITION, window_s=policy.window_s)
     return Miss(MissReason.OUT_OF_TOLERANCE, window_s=policy.window_s,
                 tolerance_m=policy.tolerance_m, max_yaw_rad=policy.max_yaw_rad,
-                best_m=chooser.lowest_m)
+                best_m=chooser.lowest_m,
+                best_use=None if policy.margins is None else chooser.lowest_use)
 
 
-def sample_of(target: NedSetpoint, s: VehicleState) -> Sample | None:
-    """What the capture policy judges from one state (None: no position or speed yet)."""
+@dataclass(frozen=True, slots=True)
+class View:
+    """The planned camera a capture's offsets are measured in: its pose, its pitch
+    and the alignment that brings the vehicle's estimate into the cloud frame."""
+
+    planned: CloudPose
+    pitch_rad: float
+    alignment: Alignment
+
+    def offset(self, pose: NedSetpoint) -> ViewOffset:
+        """Where the vehicle's ``pose`` is, seen from the planned camera."""
+        return view_offset(self.planned, self.alignment.to_cloud(pose), self.pitch_rad)
+
+
+def sample_of(target: NedSetpoint, s: VehicleState, view: View | None = None
+              ) -> Sample | None:
+    """What the capture policy judges from one state (None: no position or speed yet);
+    with ``view`` also the offset in the planned camera's axes."""
     if s.pose is None or s.position_time_s is None or s.speed_m_s is None:
         return None
     return Sample(time_s=s.position_time_s, error_m=ned_distance_m(s.pose, target),
                   speed_m_s=s.speed_m_s,
                   yaw_error_rad=abs(wrap_pi(s.pose.yaw_rad - target.yaw_rad)),
-                  accuracy_m=s.estimate_accuracy_m)
+                  accuracy_m=s.estimate_accuracy_m,
+                  offset=None if view is None else view.offset(s.pose))
+
+
+def offset_fields(sample: Sample, policy: CapturePolicy) -> dict:
+    """The per-axis part of a capture record: the offset in the planned camera's axes
+    and the share of the margins it spent (nothing when the row has no margins)."""
+    if policy.margins is None or sample.offset is None:
+        return {}
+    o = sample.offset
+    return {"offset_right_m": round(o.right_m, 4), "offset_up_m": round(o.up_m, 4),
+            "offset_forward_m": round(o.forward_m, 4),
+            "margin_use": round(policy.use(sample), 4),
+            "margins_m": [round(v, 4) for v in policy.margins.values()]}
 
 
 def pitch_fields(pointing: Pointing | None, measured_rad: float | None) -> dict:
@@ -124,16 +159,18 @@ class CaptureStep:
         self.captures = captures
         self.missing = missing
 
-    def policy(self, row: PathRow) -> CapturePolicy:
-        """The capture policy of a row: its own tolerance, else the vehicle's."""
+    def policy(self, row: PathRow, revisit: bool = False) -> CapturePolicy:
+        """The capture policy of a row: its own tolerance (and margins), else the
+        vehicle's; a revisit (second chance) gets the longer ``revisit_window_s``."""
         v = self.session.vehicle
         return CapturePolicy(ideal_error_m=v.settle_position_m,
                              tolerance_m=capture_tolerance_m(row.tolerance_m,
                                                              v.capture_tolerance_m),
                              latency_s=v.capture_latency_s, max_yaw_rad=v.settle_yaw_rad,
-                             window_s=v.capture_window_s)
+                             window_s=v.revisit_window_s if revisit else v.capture_window_s,
+                             margins=row.margins)
 
-    def _choose_moment(self, target: NedSetpoint, policy: CapturePolicy
+    def _choose_moment(self, target: NedSetpoint, policy: CapturePolicy, view: View
                        ) -> tuple[VehicleState | None, Chooser]:
         """Wait for the best moment of the window (link/capture_policy.py); returns the
         state to trigger at (None: none came within the tolerance)."""
@@ -142,7 +179,7 @@ class CaptureStep:
         chosen: list[VehicleState | None] = [None]
 
         def decide(s: VehicleState) -> bool:
-            sample = sample_of(target, s)
+            sample = sample_of(target, s, view)
             if sample is None or sample.time_s == seen[0]:
                 return False
             seen[0] = sample.time_s
@@ -158,7 +195,8 @@ class CaptureStep:
         """Hover at the row, photograph it at the best moment, log it (or its miss)."""
         s = self.session
         row = self.path.rows[row_index]
-        self.missing[:] = [m for m in self.missing if m.row != row_index]  # a second chance
+        revisit = any(m.row == row_index for m in self.missing)  # a second chance
+        self.missing[:] = [m for m in self.missing if m.row != row_index]
         k = self.capture_rows.index(row_index)
         target = self.alignment.to_ned(row_pose(row))
         s.stream.hold(target)
@@ -171,12 +209,13 @@ class CaptureStep:
                 pitch_rad=row.pitch_rad,
                 measured_rad=pointing.measured_rad))
             return
-        policy = self.policy(row)
-        state, chooser = self._choose_moment(target, policy)
+        policy = self.policy(row, revisit)
+        view = View(row_pose(row), row.pitch_rad, self.alignment)
+        state, chooser = self._choose_moment(target, policy, view)
         if state is None:
             self.record_missing(k, row_index, window_miss(chooser))
             return
-        sample = sample_of(target, state)
+        sample = sample_of(target, state, view)
         # a link loss inside raises LinkLost; the retry at this row continues the same
         # capture (same sequence number, the image asked for by index first)
         measured = None if s.gimbal is None else s.gimbal.measured_rad()
@@ -207,11 +246,12 @@ class CaptureStep:
                     score_m=round(policy.score_m(sample), 4),
                     accuracy_m=None if sample.accuracy_m is None else round(
                         sample.accuracy_m, 4),
-                    tolerance_m=round(policy.tolerance_m, 4),
+                    tolerance_m=round(policy.tolerance_m, 4), window_s=policy.window_s,
                     waited_s=round(sample.time_s - chooser.start_s, 3),
                     time_s=round(record.time_s, 3), confirmed_s=round(result.time_s, 3),
                     attempts=result.attempts, confirmation=result.source,
-                    sequence=result.sequence, **pitch_fields(pointing, measured))
+                    sequence=result.sequence, **offset_fields(sample, policy),
+                    **pitch_fields(pointing, measured))
 
     def point_ahead(self, row_index: int) -> None:
         """Command the gimbal to the capture row's pitch now, while the vehicle flies

@@ -279,6 +279,33 @@ def check_tolerances(path: MissionPath, vehicle: VehicleConfig) -> list[Finding]
                     "wherever the site allows and names the rest in plan.json 'hover'")]
 
 
+MARGIN_ROUNDING_M = 1e-4
+"""path.csv keeps margins and tolerances to 0.1 mm: a difference within it is none."""
+
+
+def check_margins(path: MissionPath) -> list[Finding]:
+    """Per-axis margins (mission/margins.py) that contradict the row: a ``tolerance_m``
+    beyond the smallest of the along, up and clearance margins it stands for (the
+    planner writes it as that minimum; fly-mission judges by the margins), or margins on
+    a via-point, where no photograph uses them."""
+    out = []
+    for i, row in enumerate(path.rows):
+        m = row.margins
+        if m is None:
+            continue
+        if not row.capture:
+            out.append(Finding("warning", "margins", i, f"row {i}: margins on a via-point "
+                               "(capture 0) are not used"))
+            continue
+        least = min(m.along_m, m.up_m, m.clear_m)
+        if row.tolerance_m is not None and row.tolerance_m > least + MARGIN_ROUNDING_M:
+            out.append(Finding("error", "margins", i, (
+                f"row {i}: tolerance_m {row.tolerance_m:.4f} m exceeds its margins (along "
+                f"{m.along_m:.4f}, up {m.up_m:.4f}, clearance {m.clear_m:.4f} m): the "
+                "tolerance is the smallest of them; re-plan or correct the row")))
+    return out
+
+
 def _obstacle_index(path: MissionPath, obstacles: Any, limits: CheckLimits) -> Any:
     """A clearance index; a raw (n, 3) cloud is cropped to the path's surroundings."""
     if not isinstance(obstacles, np.ndarray):
@@ -360,6 +387,7 @@ def check_mission(path: MissionPath, vehicle: VehicleConfig, *,
         findings += _check_geofence(path, vehicle, flight_volume(planner, points))
         findings += _check_captures(path, vehicle)
         findings += check_tolerances(path, vehicle)
+        findings += check_margins(path)
         if all(_finite(r) for r in path.rows):
             findings += _check_duration(path, vehicle, limits)
         if cloud_points is not None:

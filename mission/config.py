@@ -262,6 +262,9 @@ class VehicleConfig:
                                         "are warned about", lo=0, hi=10, default=0.2)
     capture_passes: int = whole("revisits of the missing captures before returning home",
                                 lo=0, hi=5, default=1)
+    revisit_window_s: float = num("capture window of a revisit (second chance): the flight "
+                                  "back is the expensive part, waiting there is cheap",
+                                  lo=0, hi=600, default=24.0)
     setpoint_feed_forward: str = choice("what the setpoints carry besides position and yaw",
                                         ("none", "velocity", "acceleration"),
                                         default="acceleration")

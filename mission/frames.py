@@ -89,3 +89,27 @@ class Alignment:
         """A cloud-frame vector (velocity m/s, acceleration m/s2) to (north, east, down)."""
         c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
         return (-s * v[0] + c * v[1], c * v[0] + s * v[1], -v[2])
+
+
+@dataclass(frozen=True, slots=True)
+class ViewOffset:
+    """A position's offset from a planned pose in that pose's camera axes (m): ``right_m``
+    along image x (horizontal: along a wall faced square-on), ``up_m`` along image y
+    (vertical for a level camera), ``forward_m`` along the optical axis (toward the
+    wall)."""
+
+    right_m: float
+    up_m: float
+    forward_m: float
+
+
+def view_offset(planned: CloudPose, actual: CloudPose, pitch_rad: float = 0.0) -> ViewOffset:
+    """Where ``actual`` is seen from ``planned``'s camera (yaw, and ``pitch_rad`` positive
+    up): the same axes as the planner's projection (planner/constraints.py ``project``)."""
+    dx, dy, dz = (actual.x_m - planned.x_m, actual.y_m - planned.y_m,
+                  actual.z_m - planned.z_m)
+    c, s = math.cos(planned.yaw_rad), math.sin(planned.yaw_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    ahead = c * dx + s * dy
+    return ViewOffset(right_m=s * dx - c * dy, up_m=cp * dz - sp * ahead,
+                      forward_m=cp * ahead + sp * dz)

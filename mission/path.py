@@ -6,7 +6,10 @@ counter-clockwise from +x, the direction the camera looks; ``hold_s`` is the hov
 before the capture; ``capture`` is 1 where an image is taken, 0 on via-points. An
 optional column ``tolerance_m`` (written by the planner from each capture's P7 and
 clearance margins; an empty field or no column: the vehicle.yaml default) is how far the
-vehicle may be off the pose before the photograph no longer serves the plan. An optional
+vehicle may be off the pose before the photograph no longer serves the plan. Four optional
+columns ``margin_along_m``, ``margin_up_m``, ``margin_depth_m``, ``margin_clear_m``
+(together or not at all, mission/margins.py) split that tolerance per axis of the
+camera, so an error is judged by the margin it actually spends. An optional
 column ``pitch`` is the camera's pitch (rad, positive up, 0 horizontal); a file without it
 means 0 everywhere, and it is written only when some pitch is not 0, so a level-camera
 plan's file keeps its columns.
@@ -26,9 +29,11 @@ from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
 
 from mission.errors import InputError, one_line
+from mission.margins import COLUMNS as MARGIN_COLUMNS
+from mission.margins import CaptureMargins
 
 HEADER = ("x", "y", "z", "yaw", "hold_s", "capture")
-OPTIONAL = ("tolerance_m", "pitch")
+OPTIONAL = ("tolerance_m", "pitch") + MARGIN_COLUMNS
 """Columns a file may add after ``HEADER``, each at most once, in any order."""
 _MAX_TOLERANCE_M = 100.0
 _MAX_HOLD_S = 3600.0
@@ -46,6 +51,7 @@ class PathRow:
     capture: bool
     _: KW_ONLY  # the optional columns by name only, so they cannot be swapped
     tolerance_m: float | None = None  # None: vehicle.yaml's capture_tolerance_m
+    margins: CaptureMargins | None = None  # None: the scalar tolerance only
     pitch_rad: float = 0.0
     """Camera pitch, positive up (0: level)."""
 
@@ -122,23 +128,37 @@ def _lines(text: str) -> Iterable[tuple[int, list[str]]]:
         raise InputError(f"line {reader.line_num}: malformed CSV: {error}") from None
 
 
-def _tolerance(text: str, where: str) -> float | None:
-    """The optional ``tolerance_m`` field: empty is None, else a positive length."""
+def _tolerance(text: str, where: str, column: str = "tolerance_m") -> float | None:
+    """An optional length field (``tolerance_m``, a margin): empty is None, else > 0."""
     if not text.strip():
         return None
-    value = _number(text, where, "tolerance_m")
+    value = _number(text, where, column)
     if not 0 < value <= _MAX_TOLERANCE_M:
-        raise InputError(f"{where}, column 'tolerance_m': {value:g} is outside (0, "
+        raise InputError(f"{where}, column '{column}': {value:g} is outside (0, "
                          f"{_MAX_TOLERANCE_M:g}] m")
     return value
 
 
+def _margins(values: dict[str, float | None], where: str) -> CaptureMargins | None:
+    """A row's margin columns: all empty (or absent) is None, all given a margin."""
+    given = [values.get(c) for c in MARGIN_COLUMNS]
+    if all(v is None for v in given):
+        return None
+    if any(v is None for v in given):
+        empty = next(c for c, v in zip(MARGIN_COLUMNS, given, strict=True) if v is None)
+        raise InputError(f"{where}, column '{empty}': empty, but the row gives other "
+                         "margins (all four or none)")
+    return CaptureMargins(*given)
+
+
 def _parse_fields(fields: list[str], where: str, columns: tuple[str, ...]
                   ) -> dict[str, float | None]:
-    """One data row as {column: value}; ``tolerance_m`` may be empty (None)."""
+    """One data row as {column: value}; ``tolerance_m`` and the margins may be empty
+    (None)."""
     if len(fields) != len(columns):
         _parse_row(fields, where, columns)  # the column-count message
-    return {column: (_tolerance(text, where) if column == "tolerance_m"
+    lengths = ("tolerance_m",) + MARGIN_COLUMNS
+    return {column: (_tolerance(text, where, column) if column in lengths
                      else _number(text, where, column))
             for text, column in zip(fields, columns, strict=True)}
 
@@ -171,7 +191,7 @@ def parse_path_csv(text: str, source: str) -> MissionPath:
         if capture not in (0.0, 1.0):
             raise InputError(f"{where}, column 'capture': must be 0 or 1, got {capture:g}")
         rows.append(PathRow(x, y, z, yaw, hold, capture == 1.0, tolerance_m=tolerance,
-                            pitch_rad=pitch))
+                            margins=_margins(values, where), pitch_rad=pitch))
     if not header_seen:
         raise InputError(f"{source}: empty file (expected the header {','.join(HEADER)})")
     if not rows:
@@ -187,6 +207,10 @@ def _header(names: tuple[str, ...], where: str) -> tuple[str, ...]:
         raise InputError(f"{where}: expected the header {','.join(HEADER)} (optionally "
                          f"followed by {','.join(OPTIONAL)}), got "
                          f"{one_line(','.join(names))[:80]}")
+    margins = [c for c in MARGIN_COLUMNS if c in extra]
+    if margins and len(margins) != len(MARGIN_COLUMNS):
+        missing = next(c for c in MARGIN_COLUMNS if c not in extra)
+        raise InputError(f"{where}: margin columns come together: no '{missing}'")
     return names
 
 
@@ -197,17 +221,22 @@ def read_path_csv(path: Path) -> MissionPath:
 
 def format_path_csv(mission: MissionPath) -> str:
     """The text of ``path.csv`` (millimetre positions, microradian yaw and pitch); the
-    ``tolerance_m`` column only when some row has one, ``pitch`` only when some row's
-    pitch is not 0."""
+    ``tolerance_m`` column only when some row has one, the margins only when some row
+    has them, ``pitch`` only when some row's pitch is not 0."""
     tolerances = any(r.tolerance_m is not None for r in mission.rows)
+    margins = any(r.margins is not None for r in mission.rows)
     pitched = bool(mission.pitched)
     out = [",".join(HEADER + (("tolerance_m",) if tolerances else ())
+                    + (MARGIN_COLUMNS if margins else ())
                     + (("pitch",) if pitched else ()))]
     for r in mission.rows:
         line = (f"{r.x_m:.4f},{r.y_m:.4f},{r.z_m:.4f},{r.yaw_rad:.6f},{r.hold_s:.3f},"
                 f"{int(r.capture)}")
         if tolerances:
             line += "," + ("" if r.tolerance_m is None else f"{r.tolerance_m:.4f}")
+        if margins:
+            line += ("," * len(MARGIN_COLUMNS) if r.margins is None else
+                     "".join(f",{v:.4f}" for v in r.margins.values()))
         if pitched:
             line += f",{r.pitch_rad:.6f}"
         out.append(line)

@@ -253,14 +253,17 @@ def p5_occlusion_margin(grid: Grid, positions_m: np.ndarray, points_m: np.ndarra
     return settings.max_hidden_share - hidden / total
 
 
-def p7_cell_margin(positions_m: np.ndarray, yaw_rad: np.ndarray, corners_m: np.ndarray,
-                   normal: np.ndarray, camera: Camera,
-                   pitch_rad: np.ndarray | None = None) -> np.ndarray:
-    """(n,) m: how far (on the plane, roughly) the cell's rectangle stays inside the image.
+def p7_axis_margins(positions_m: np.ndarray, yaw_rad: np.ndarray, corners_m: np.ndarray,
+                    normal: np.ndarray, camera: Camera,
+                    pitch_rad: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """((n,), (n,)) m: how far the cell's rectangle stays inside the image across (image x,
+    along the wall) and up (image y), each the least over the cell's corners.
 
     corners_m (n, 4, 3): each pose's cell corners; the image's footprint is the trapezoid
-    a pitched view cuts, so the test is on the corners' image coordinates. Negative when
-    a corner falls outside the frame or behind the camera.
+    a pitched view cuts, so the test is on the corners' image coordinates. A camera
+    shift of s along an image axis uses s of that axis's margin; a shift f toward the
+    plane uses ``tan(fov / 2) * f`` of each (the footprint shrinks). Negative when a
+    corner falls outside the frame or behind the camera.
     """
     n = len(positions_m)
     pos = np.repeat(np.asarray(positions_m), 4, axis=0)
@@ -269,9 +272,21 @@ def p7_cell_margin(positions_m: np.ndarray, yaw_rad: np.ndarray, corners_m: np.n
     proj = project(pos, yaw, corners_m.reshape(-1, 3), normal, pitch)
     th, tv = math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)
     depth = proj.depth_m
-    slack = np.minimum((th - np.abs(proj.a)) * depth, (tv - np.abs(proj.b)) * depth)
-    slack = np.where(np.isfinite(slack) & (depth > 0), slack, -np.abs(depth) - 1.0)
-    return slack.reshape(n, 4).min(axis=1)
+    behind = -np.abs(depth) - 1.0
+    across, up = ((t - np.abs(c)) * depth for t, c in ((th, proj.a), (tv, proj.b)))
+    ok = depth > 0
+    across = np.where(np.isfinite(across) & ok, across, behind)
+    up = np.where(np.isfinite(up) & ok, up, behind)
+    return across.reshape(n, 4).min(axis=1), up.reshape(n, 4).min(axis=1)
+
+
+def p7_cell_margin(positions_m: np.ndarray, yaw_rad: np.ndarray, corners_m: np.ndarray,
+                   normal: np.ndarray, camera: Camera,
+                   pitch_rad: np.ndarray | None = None) -> np.ndarray:
+    """(n,) m: how far (on the plane, roughly) the cell's rectangle stays inside the image,
+    the smaller of the two ``p7_axis_margins``."""
+    return np.minimum(*p7_axis_margins(positions_m, yaw_rad, corners_m, normal, camera,
+                                       pitch_rad))
 
 
 def capture_tolerance_m(p7_margin_m: np.ndarray, p1_margin_m: np.ndarray,
@@ -281,3 +296,23 @@ def capture_tolerance_m(p7_margin_m: np.ndarray, p1_margin_m: np.ndarray,
     much) and the clearance it may spend (P1's margin plus the path sampling step it was
     proved with: what is left beyond ``clearance_m``)."""
     return np.minimum(p7_margin_m, np.asarray(p1_margin_m) + step_m)
+
+
+def capture_axis_margins_m(across_m: np.ndarray, up_m: np.ndarray, margins: dict,
+                           distance_m: np.ndarray, step_m: float, max_gsd_m: float,
+                           camera: Camera) -> np.ndarray:
+    """(n, 4) m per pose: the margins of mission/margins.py ``CaptureMargins`` (along,
+    up, depth, clear). ``across_m``, ``up_m``: ``p7_axis_margins``; ``margins``: the
+    pose's P1, P3, P4. Depth, either way along the optical axis: toward the plane the
+    footprint shrinks (``tan(fov / 2)`` of each image margin per metre), away the GSD
+    grows as the distance (P3's margin over the worst GSD, times the distance) and
+    either way the depth of field's margin (P4) is spent."""
+    th, tv = math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)
+    p3 = np.asarray(margins["P3"])
+    worst_gsd = np.maximum(max_gsd_m - p3, 1e-12)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.minimum.reduce([np.asarray(across_m) / th, np.asarray(up_m) / tv,
+                                   np.asarray(margins["P4"]),
+                                   np.asarray(distance_m) * p3 / worst_gsd])
+    clear = np.asarray(margins["P1"]) + step_m
+    return np.stack([across_m, up_m, depth, clear], axis=1)

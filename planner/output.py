@@ -19,11 +19,18 @@ from pathlib import Path
 import numpy as np
 
 from mission.georef import Georef
+from mission.margins import CaptureMargins
 from mission.path import MissionPath, PathRow, write_path_csv
 from mission.trajectory import format_padded, plan_timing, sample, sample_pitch
-from planner.constraints import NAMES, UNITS, capture_tolerance_m
+from planner.constraints import (
+    NAMES,
+    UNITS,
+    capture_axis_margins_m,
+    capture_tolerance_m,
+    p7_axis_margins,
+)
 from planner.pipeline import Plan
-from planner.poses import RUNGS
+from planner.poses import RUNGS, cell_corners
 from planner.verify import Verification
 
 PATH_CSV = "path.csv"
@@ -41,6 +48,21 @@ def capture_tolerances_m(plan: Plan) -> np.ndarray:
     vehicle stays ``clearance_m`` from every obstacle)."""
     margins = plan.poses.poses.margins
     return capture_tolerance_m(margins["P7"], margins["P1"], plan.grid.step_m)
+
+
+def capture_margins_m(plan: Plan) -> np.ndarray:
+    """(k, 4) m per pose: the per-axis margins (along, up, depth, clear) that path.csv's
+    margin columns carry (mission/margins.py); P7 split into its image axes on the same
+    rectangle the planner chose the pose for."""
+    poses = plan.poses.poses
+    if len(poses) == 0:
+        return np.zeros((0, 4))
+    cfg = plan.config
+    corners = cell_corners(plan.plane, poses.view_centre_uv_m, poses.view_half_m)
+    across, up = p7_axis_margins(poses.position_m, poses.yaw_rad, corners, plan.plane.normal,
+                                 cfg.camera, poses.pitch_rad)
+    return capture_axis_margins_m(across, up, poses.margins, poses.distance_m,
+                                  plan.grid.step_m, cfg.planner.max_gsd_m, cfg.camera)
 
 
 def hover_section(plan: Plan) -> dict:
@@ -76,9 +98,11 @@ def mission_path(plan: Plan) -> MissionPath:
     fp = plan.path
     hold = plan.config.vehicle.hold_s
     tolerance = capture_tolerances_m(plan)
+    margins = capture_margins_m(plan)
     rows = tuple(PathRow(float(p[0]), float(p[1]), float(p[2]), float(y),
                          hold if c else 0.0, bool(c),
                          tolerance_m=_tolerance(tolerance, k) if c else None,
+                         margins=_margins(margins, k) if c else None,
                          pitch_rad=float(t))
                  for p, y, c, k, t in zip(fp.waypoints_m, fp.yaw_rad, fp.capture, fp.pose,
                                           path_pitch_rad(plan), strict=True))
@@ -92,6 +116,15 @@ def _tolerance(tolerance_m: np.ndarray, pose: int) -> float | None:
         return None
     value = float(tolerance_m[pose])
     return round(max(value, MIN_TOLERANCE_M), 4) if math.isfinite(value) else None
+
+
+def _margins(margins_m: np.ndarray, pose: int) -> CaptureMargins | None:
+    """Pose ``pose``'s per-axis margins (each at least 1 mm, as the tolerance), or None
+    where any is not finite (the flight client then judges by the tolerance alone)."""
+    if pose < 0 or pose >= len(margins_m) or not np.isfinite(margins_m[pose]).all():
+        return None
+    return CaptureMargins(*(round(max(float(v), MIN_TOLERANCE_M), 4)
+                            for v in margins_m[pose]))
 
 
 def _num(x: float) -> float | None:

@@ -55,7 +55,8 @@ def test_demo_plan_verifies_and_covers_the_windows(demo_plan: Path):
     assert verification["coverage"] >= 0.995
     assert not plan["rejected"]
     rows = (demo_plan / "path.csv").read_text().splitlines()
-    assert rows[0] == "x,y,z,yaw,hold_s,capture,tolerance_m"
+    assert rows[0] == ("x,y,z,yaw,hold_s,capture,tolerance_m,margin_along_m,margin_up_m,"
+                       "margin_depth_m,margin_clear_m")
     path = read_path_csv(demo_plan / "path.csv")
     assert len(path.captures) == len(plan["poses"])
     # every capture carries its tolerance: the P7 / clearance margin, never above P7
@@ -63,6 +64,15 @@ def test_demo_plan_verifies_and_covers_the_windows(demo_plan: Path):
     tolerances = sorted(path.rows[i].tolerance_m for i in path.captures)
     assert all(t is not None and 0 < t for t in tolerances)
     assert all(t <= m + 1e-4 for t, m in zip(tolerances, p7, strict=True))
+    # ...and its per-axis margins: the tolerance is the least of along, up and clearance
+    # (P7 the least of along and up); the demo's images have more room along the wall
+    for i in path.captures:
+        m = path.rows[i].margins
+        assert m is not None
+        assert path.rows[i].tolerance_m == pytest.approx(min(m.along_m, m.up_m, m.clear_m),
+                                                         abs=1e-4)
+    tighter = [path.rows[i].margins.up_m < path.rows[i].margins.along_m for i in path.captures]
+    assert sum(tighter) > len(tighter) / 2
 
 
 def test_check_mission_finds_the_demo_plan_fit_to_fly(demo_plan: Path):

@@ -22,6 +22,7 @@ from mission.checks import (
     is_fit_to_fly,
 )
 from mission.config import load_camera, load_planner_params, load_vehicle
+from mission.margins import CaptureMargins
 from mission.path import MissionPath, PathRow, format_path_csv
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -388,3 +389,19 @@ def test_cli_box_runs_the_planner_verification(tmp_path: Path, capsys) -> None:
     assert any(f["row"] == 1 and f["message"].startswith("planner verification: image 0")
                for f in errors)
     assert any(f["code"] == "coverage" for f in errors)
+
+
+def test_margins_that_contradict_the_tolerance() -> None:
+    margins = CaptureMargins(along_m=0.2671, up_m=0.2001, depth_m=0.9958, clear_m=0.6464)
+    planned = dataclasses.replace(SHOT, tolerance_m=0.2001, margins=margins)
+    assert _codes(check_mission(_path(START, planned, START), VEHICLE), "error") == set()
+    # a tolerance of 0.25 m where the vertical margin is 0.2001 m: hand-edited
+    edited = dataclasses.replace(planned, tolerance_m=0.25)
+    findings = check_mission(_path(START, edited, START), VEHICLE)
+    assert ("margins", 1) in _codes(findings, "error")
+    message = next(f.message for f in findings if f.code == "margins")
+    assert message.startswith("row 1: tolerance_m 0.2500 m exceeds its margins (along "
+                              "0.2671, up 0.2001, clearance 0.6464 m)")
+    via = dataclasses.replace(START, margins=margins)
+    assert ("margins", 0) in _codes(check_mission(_path(via, planned, START), VEHICLE),
+                                    "warning")

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mission.frames import Alignment, CloudPose, NedSetpoint, wrap_pi
+from mission.frames import Alignment, CloudPose, NedSetpoint, view_offset, wrap_pi
 
 PI = math.pi
 
@@ -140,3 +140,15 @@ def test_vector_to_ned_turns_with_the_heading() -> None:
     # the same as the difference of two converted points
     a, b = align.to_ned(CloudPose(5.0, 5.0, 0.0, 0.0)), align.to_ned(CloudPose(6.0, 5.0, 0.0, 0.0))
     assert (b.north_m - a.north_m, b.east_m - a.east_m) == pytest.approx((n, e))
+
+
+def test_view_offset_in_the_planned_cameras_axes() -> None:
+    # looking along -y (the demo's wall): the camera's right is -x, forward -y
+    planned = CloudPose(10.0, 6.0, 3.0, -PI / 2)
+    o = view_offset(planned, CloudPose(10.1, 5.8, 3.05, 0.3))
+    assert (o.right_m, o.up_m, o.forward_m) == pytest.approx((-0.1, 0.05, 0.2))
+    # pitched up 0.1 rad: up and forward turn about the right axis
+    p = view_offset(planned, CloudPose(10.1, 5.8, 3.05, 0.3), 0.1)
+    assert p.right_m == pytest.approx(-0.1)
+    assert p.up_m == pytest.approx(math.cos(0.1) * 0.05 - math.sin(0.1) * 0.2)
+    assert p.forward_m == pytest.approx(math.cos(0.1) * 0.2 + math.sin(0.1) * 0.05)

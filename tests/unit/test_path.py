@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from mission.errors import InputError
+from mission.margins import CaptureMargins
 from mission.path import (
     MissionPath,
     PathRow,
@@ -190,3 +191,36 @@ def test_bad_tolerance_is_located(row: str, message: str) -> None:
 def test_unknown_extra_column_is_refused() -> None:
     with pytest.raises(InputError, match="expected the header"):
         parse_path_csv("x,y,z,yaw,hold_s,capture,speed\n1,2,3,0,0,0,1\n", "p.csv")
+
+
+MARGIN_HEADER = ("x,y,z,yaw,hold_s,capture,tolerance_m,margin_along_m,margin_up_m,"
+                 "margin_depth_m,margin_clear_m")
+
+
+def test_optional_margin_columns_round_trip() -> None:
+    text = (MARGIN_HEADER + "\n12.0,9.5,1.5,0.0,0.0,0,,,,,\n"
+            "12.0,5.0,4.0,-1.570796,1.0,1,0.2001,0.2671,0.2001,0.9958,0.6464\n")
+    path = parse_path_csv(text, "p.csv")
+    assert path.rows[0].margins is None
+    assert path.rows[1].margins == CaptureMargins(0.2671, 0.2001, 0.9958, 0.6464)
+    assert format_path_csv(path) == (MARGIN_HEADER + "\n"
+                                     "12.0000,9.5000,1.5000,0.000000,0.000,0,,,,,\n"
+                                     "12.0000,5.0000,4.0000,-1.570796,1.000,1,0.2001,"
+                                     "0.2671,0.2001,0.9958,0.6464\n")
+    # an old file (tolerance only) still reads, without margins
+    old = parse_path_csv("x,y,z,yaw,hold_s,capture,tolerance_m\n1,2,3,0,1,1,0.2\n", "o.csv")
+    assert old.rows[0].margins is None and old.rows[0].tolerance_m == 0.2
+
+
+@pytest.mark.parametrize(("header", "row", "message"), [
+    (MARGIN_HEADER, "12,5,4,0,1,1,0.2,0.3,,1.0,0.6",
+     "p.csv: line 2, column 'margin_up_m': empty, but the row gives other margins"),
+    (MARGIN_HEADER, "12,5,4,0,1,1,0.2,0.3,0.2,0,0.6",
+     "p.csv: line 2, column 'margin_depth_m': 0 is outside (0, 100] m"),
+    ("x,y,z,yaw,hold_s,capture,margin_along_m,margin_up_m", "12,5,4,0,1,1,0.3,0.2",
+     "p.csv: line 1: margin columns come together: no 'margin_depth_m'"),
+])
+def test_bad_margins_are_located(header: str, row: str, message: str) -> None:
+    with pytest.raises(InputError) as error:
+        parse_path_csv(header + "\n" + row + "\n", "p.csv")
+    assert str(error.value).startswith(message)

@@ -113,11 +113,14 @@ def _demo_config(tmp_path: Path, hover_margin: str) -> Path:
 
 def test_margin_zero_plans_the_demo_exactly_as_before(tmp_path) -> None:
     """hover_margin_m 0: main 998de49's demo plan (tests/data, planned before the
-    margin existed, with the same vehicle.yaml): path.csv byte for byte (tolerances
-    included), every pose with its margins and cost, the fixes and the tour."""
+    margin existed, with the same vehicle.yaml): path.csv byte for byte in its columns
+    (tolerances included; the per-axis margin columns came later), every pose with its
+    margins and cost, the fixes and the tour."""
     out = tmp_path / "plan"
     assert main(["--config", str(_demo_config(tmp_path, "0.0")), "--out", str(out)]) == 0
-    assert (out / "path.csv").read_text() == (DATA / "demo_998de49_path.csv").read_text()
+    seven = "".join(",".join(line.split(",")[:7]) + "\n"
+                    for line in (out / "path.csv").read_text().splitlines())
+    assert seven == (DATA / "demo_998de49_path.csv").read_text()
     want = json.loads((DATA / "demo_998de49_plan.json").read_text())
     got = json.loads((out / "plan.json").read_text())
     assert [{k: p[k] for k in want["poses"][0]} for p in got["poses"]] == want["poses"]

@@ -47,8 +47,9 @@ def test_level_camera_plans_the_demo_exactly_as_main_did(tmp_path: Path) -> None
     config = _demo_config_without_hover_margin(tmp_path)
     assert main(["--config", str(config), "--out", str(out)]) == 0
     header, *rows = (out / "path.csv").read_text().splitlines()
-    assert header == "x,y,z,yaw,hold_s,capture,tolerance_m"  # no pitch column
-    six = "\n".join([header.rsplit(",", 1)[0]] + [r.rsplit(",", 1)[0] for r in rows]) + "\n"
+    assert header == ("x,y,z,yaw,hold_s,capture,tolerance_m,margin_along_m,margin_up_m,"
+                      "margin_depth_m,margin_clear_m")  # no pitch column
+    six = "\n".join(",".join(r.split(",")[:6]) for r in [header, *rows]) + "\n"
     assert six == (DATA / "demo_main_path.csv").read_text()
     want = json.loads((DATA / "demo_main_plan.json").read_text())
     got = json.loads((out / "plan.json").read_text())
