@@ -29,7 +29,7 @@ home_lat_deg: 49.5938         # take-off point (Olomouc, as in the thesis)
 home_lon_deg: 17.2509
 home_alt_m: 219.0
 # capture policy, tracking, second chances (docs/flying.md, "Capturing in a real hover")
-capture_window_s: 8.0         # after hold_s, look this long for the best moment to shoot
+capture_window_s: 16.0        # after hold_s, look this long for the best moment to shoot
 capture_tolerance_m: 0.35     # allowed error where path.csv has no tolerance_m column
 capture_latency_s: 0.15       # trigger to exposure: speed x this is added to the error
 expected_hover_error_m: 0.2   # this vehicle's hover error (PX4 SIH ~0.2 m); warns on tight plans

@@ -251,7 +251,7 @@ class VehicleConfig:
     home_alt_m: float = num("altitude (MSL) of the take-off point", lo=-500, hi=9000)
     # capture policy, tracking and second chances (issue 9; docs/flying.md explains them)
     capture_window_s: float = num("after the hover of hold_s, look this long for the best "
-                                  "moment to take a photograph", lo=0, hi=120, default=8.0)
+                                  "moment to take a photograph", lo=0, hi=120, default=16.0)
     capture_tolerance_m: float = num("position error a photograph may have when path.csv "
                                      "gives no tolerance_m", lo=0, lo_open=True, hi=10,
                                      default=0.35)

@@ -8,10 +8,10 @@ own state log.
 
 `make demo` flies the ArduPilot flavour at its defaults (it hovers within millimetres, as
 the real ArduPilot SITL). The PX4 flavour flies an ideal vehicle here (--ideal): at its
-defaults it hovers as PX4 SIH (0.2-0.4 m of GNSS wander), which misses some of the demo's
-tightest captures (tolerances from 0.15 m) in 8 s windows and holds for cross-track on
-most segments: 39 of 40 in 866 simulated s, where the ideal vehicle takes 40 in 183
-(docs/simulator.md, "The demo on the default stub").
+defaults it hovers as PX4 SIH (0.2-0.4 m of GNSS wander) and holds for cross-track on
+most segments: with the per-axis margins and 16 s windows 40 of 40 in 563 simulated s
+(37 of 40 in 1021 s by the scalar tolerance in 8 s windows), where the ideal vehicle
+takes 40 in 183 (docs/simulator.md, "The demo on the default stub").
 """
 
 from __future__ import annotations

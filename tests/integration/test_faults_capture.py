@@ -157,7 +157,7 @@ def test_missing_captures_get_a_second_chance_before_home(tmp_path: Path):
     first = {r["window_s"] for r in records[:at[0]] if r["event"] == "capture"}
     again = {r["window_s"] for r in records[at[0]:] if r["event"] == "capture"
              and r["row"] in records[at[0]]["rows"]}
-    assert first == {8.0} and again <= {24.0}, (first, again)
+    assert first == {16.0} and again <= {24.0}, (first, again)
     # the revisit flew back along the path's own rows only: every waypoint is a row
     order = [r["row"] for r in records if r["event"] == "waypoint"]
     assert all(abs(a - b) <= 1 for a, b in zip(order, order[1:], strict=False))

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mission.frames import Alignment, CloudPose, wrap_pi
+from mission.frames import Alignment, CloudPose, NedSetpoint, view_offset, wrap_pi
 from mission.path import read_path_csv
 from sim.estimate import HoverModel
 from tests.integration.conftest import free_udp_port, read_jsonl
@@ -71,7 +71,8 @@ def _hover_accuracy_m(sim: list[dict]) -> float:
 def _assert_captures_on_pose(log_dir: Path, path_csv: Path = SMALL_PATH) -> None:
     """Every planned capture confirmed once, as the capture policy promises, judged from
     the simulator's own log: the vehicle's estimate at the exposure within the capture's
-    tolerance (path.csv's tolerance_m, else capture_tolerance_m), the TRUE pose within
+    tolerance (path.csv's tolerance_m, else capture_tolerance_m; with per-axis margins,
+    how far they reach in the estimate's direction from the plan), the TRUE pose within
     that plus the estimator's own error (ESTIMATE_SIGMAS x its accuracy: no client can see
     it), the heading within 3 degrees, at hover speed. On an ideal stub (--ideal: no
     wander, exact estimate) the truth is within 0.2 m and slower than 0.1 m/s."""
@@ -98,6 +99,12 @@ def _assert_captures_on_pose(log_dir: Path, path_csv: Path = SMALL_PATH) -> None
         est_error_m = math.dist((shot["est_north_m"], shot["est_east_m"], shot["est_down_m"]),
                                 planned)
         tolerance_m = row.tolerance_m or vehicle["capture_tolerance_m"]
+        if row.margins is not None:  # per-axis: the reach of the margins this way
+            planned_pose = CloudPose(row.x_m, row.y_m, row.z_m, row.yaw_rad)
+            est = align.to_cloud(NedSetpoint(shot["est_north_m"], shot["est_east_m"],
+                                             shot["est_down_m"], 0.0))
+            use = row.margins.use(view_offset(planned_pose, est, row.pitch_rad))
+            tolerance_m = est_error_m / use if use > 0 else tolerance_m
         yaw_error = abs(wrap_pi(shot["yaw_rad"] - want.yaw_rad))
         state = _nearest_state(states, shot["t_s"])
         speed = math.sqrt(state["v_north_m_s"] ** 2 + state["v_east_m_s"] ** 2
