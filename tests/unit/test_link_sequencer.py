@@ -8,7 +8,7 @@ import pytest
 
 from link import wire
 from link.capture_policy import CapturePolicy, Chooser, Sample
-from link.capture_step import Miss, pose_errors, sample_of, window_miss
+from link.capture_step import Miss, View, pose_errors, sample_of, window_miss
 from link.results import MissingCapture, MissReason
 from link.sequencer import (
     AfterOutage,
@@ -20,7 +20,8 @@ from link.sequencer import (
     via,
 )
 from link.telemetry import VehicleState
-from mission.frames import CloudPose, NedSetpoint
+from mission.frames import Alignment, CloudPose, NedSetpoint, ViewOffset
+from mission.margins import CaptureMargins
 
 POLICY = CapturePolicy(ideal_error_m=0.10, tolerance_m=0.30, latency_s=0.5,
                        max_yaw_rad=math.radians(5.0), window_s=4.0)
@@ -136,3 +137,28 @@ def test_join_order_goes_on_then_back_along_the_rows_only() -> None:
     assert join_order(1, [], 4) == [1]
     for order in (join_order(1, [1, 3], 4), join_order(0, [3], 4)):
         assert all(abs(a - b) == 1 for a, b in zip(order, order[1:], strict=False))
+
+
+def test_the_sample_offset_is_in_the_planned_cameras_axes() -> None:
+    # the demo's wall: the camera looks along -y (cloud), i.e. south; NED origin at the
+    # take-off point (12, 9.5, 0), heading 0 (ENU). 0.1 m east, 0.2 m south, 0.05 m up of
+    # the planned pose: 0.1 m to the camera's left, 0.2 m toward the wall, 0.05 m up
+    align = Alignment((12.0, 9.5, 0.0), 0.0)
+    planned = CloudPose(11.0, 6.0, 3.0, -math.pi / 2)
+    target = align.to_ned(planned)
+    state = VehicleState(pose=NedSetpoint(target.north_m - 0.2, target.east_m + 0.1,
+                                          target.down_m - 0.05, target.yaw_rad),
+                         position_time_s=3.0, velocity_m_s=(0.0, 0.0, 0.0))
+    sample = sample_of(target, state, View(planned, 0.0, align))
+    o = sample.offset
+    assert (o.right_m, o.up_m, o.forward_m) == pytest.approx((-0.1, 0.05, 0.2))
+    # against the demo's first capture's margins (along 0.2671, up 0.2001, depth 0.9958):
+    # 0.1 / 0.2671 + 0.2 / 0.9958 = 0.575 of them, for an error of 0.229 m
+    margins = CaptureMargins(0.2671, 0.2001, 0.9958, 0.6464)
+    policy = CapturePolicy(0.10, 0.2001, 0.15, math.radians(2.0), 16.0, margins)
+    assert sample.error_m == pytest.approx(0.2291, abs=1e-4)
+    assert policy.use(sample) == pytest.approx(0.1 / 0.2671 + 0.2 / 0.9958)
+    # and a miss of such a row names the share it saw
+    chooser = Chooser(policy, 0.0)
+    chooser.offer(Sample(1.0, 0.31, 0.0, 0.0, offset=ViewOffset(0.0, 0.25, 0.1)))
+    assert window_miss(chooser).text().endswith("best 0.31 m, 135 % of its per-axis margins")
