@@ -134,16 +134,7 @@ class Sequencer:
     def take_off(self) -> None:
         """Arm and leave the ground (``Actions.take_off``), climb to the first row."""
         s = self.session
-        v = s.vehicle
-        if (s.flavour.name == "ardupilot" and self.feed_forward != "none"
-                and v.guided_timeout_s is not None
-                and not self._set_guided_timeout(v.guided_timeout_s)):
-            self.feed_forward = "none"  # a held position target is safe without it
-            s.stream.set_feed_forward("none")
-            s.log.event("feed_forward_off", reason="GUID_TIMEOUT not set")
-            s.note(f"could not set GUID_TIMEOUT to {v.guided_timeout_s:g} s: flying with "
-                   "position-only setpoints (a stalled link would let feed-forward fly "
-                   "on for the vehicle's timeout)", 4)
+        self._guard_feed_forward()
         ground = self.actions.ground_pose()
         first = self.path.rows[0]
         first_ned = self.alignment.to_ned(row_pose(first))
@@ -165,6 +156,24 @@ class Sequencer:
                     a = self.recover_link(0)
         s.check_battery = True
         s.log.event("takeoff_done", time_s=s.clock.now_s())
+
+    def _guard_feed_forward(self) -> None:
+        """ArduPilot: feed-forward setpoints only with GUID_TIMEOUT set and read back (see
+        ``_set_guided_timeout``); else position-only setpoints for the whole flight, which
+        a stall cannot carry away. Before the first setpoint: at take-off, and at a
+        take-over in the air (the earlier session may have fallen back, or left the
+        parameter alone)."""
+        s = self.session
+        v = s.vehicle
+        if (s.flavour.name == "ardupilot" and self.feed_forward != "none"
+                and v.guided_timeout_s is not None
+                and not self._set_guided_timeout(v.guided_timeout_s)):
+            self.feed_forward = "none"  # a held position target is safe without it
+            s.stream.set_feed_forward("none")
+            s.log.event("feed_forward_off", reason="GUID_TIMEOUT not set")
+            s.note(f"could not set GUID_TIMEOUT to {v.guided_timeout_s:g} s: flying with "
+                   "position-only setpoints (a stalled link would let feed-forward fly "
+                   "on for the vehicle's timeout)", 4)
 
     def _set_guided_timeout(self, timeout_s: float) -> bool:
         """ArduPilot extrapolates a position + velocity + acceleration target with its own
@@ -225,6 +234,7 @@ class Sequencer:
         segment, off = nearest_segment(points, (pose.north_m, pose.east_m, pose.down_m))
         s.note(f"the vehicle is flying, {off:.2f} m from the path near row {segment}: "
                "taking it over in the air", 5)
+        self._guard_feed_forward()  # it holds in its own mode meanwhile
         s.stream.hold(pose)
         s.stream.start()
         if not s.flavour.in_mode(state.custom_mode, s.flavour.control_mode):

@@ -13,6 +13,7 @@ from sim.autopilot import Window
 from sim.commands import VehicleAbort
 from sim.config import IDEAL, REALISM, Home, SimConfigError, VehicleLimits, load_config
 from sim.gimbal import PX4_OUTPUTS, GimbalSpec
+from sim.params import ParamStore
 from sim.signing import KeyFileError, make_key, read_key
 from sim.transport import LinkFaults, LinkSpecError, parse_link
 
@@ -174,6 +175,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--ardupilot-nan", choices=("reject", "abort"), default="reject",
                    help="ArduPilot flavour, NaN in a command param it does not define: "
                         "reject (DENIED + STATUSTEXT) or abort like the real SITL's FPE trap")
+    g.add_argument("--without-param", action="append", default=[], metavar="NAME",
+                   help="the firmware lacks this parameter (an older build): unlisted, reads "
+                        "and sets unanswered (repeatable)")
+    g.add_argument("--read-only-param", action="append", default=[], metavar="NAME",
+                   help="a PARAM_SET of this parameter is denied: answered with the unchanged "
+                        "value and \"Param write denied\" (repeatable)")
     g.add_argument("--duration", type=_non_negative, metavar="S",
                    help="exit after S simulated seconds (default: run until signalled)")
     f = p.add_argument_group("faults (seeded; issue 6)")
@@ -263,7 +270,19 @@ def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for -
         reject_commands=args.reject_commands, camera_fail=args.camera_fail,
         mission_capacity=max(0, args.mission_capacity),
         battery_sag=args.battery_sag, gps_glitches=tuple(args.gps_glitch), signing_key=key,
-        require_signing=args.require_signing, gimbal=_gimbal(args))
+        require_signing=args.require_signing, gimbal=_gimbal(args),
+        absent_params=_param_names(args.without_param, args.autopilot, limits),
+        read_only_params=_param_names(args.read_only_param, args.autopilot, limits))
+
+
+def _param_names(names: list[str], flavour: str, limits: VehicleLimits) -> tuple[str, ...]:
+    """--without-param / --read-only-param names, each one this flavour has (a typo would
+    otherwise change nothing, silently)."""
+    known = ParamStore(flavour, limits)
+    for name in names:
+        if known.index_of(name) < 0:
+            raise UsageError(f"no parameter {name} in the {flavour} flavour")
+    return tuple(names)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -85,12 +85,19 @@ class ParamStore:
 
     def __init__(self, flavour: str, limits: VehicleLimits, camera: bool = True,
                  trigger: bool = False,
-                 extra: list[tuple[str, float, bool]] | None = None) -> None:
+                 extra: list[tuple[str, float, bool]] | None = None,
+                 absent: tuple[str, ...] = (), read_only: tuple[str, ...] = ()) -> None:
+        """``absent``: names this firmware lacks (an older build): not listed, a read or
+        set of them goes unanswered, as both autopilots ignore a name they do not know.
+        ``read_only``: names a PARAM_SET cannot change (``set_from_wire`` gives None; the
+        vehicle answers with the unchanged value, as ArduPilot's "Param write denied")."""
         self.bytewise = flavour == "px4"
         rows = (_px4_defaults(limits, camera and trigger) if self.bytewise
                 else _ardupilot_defaults(limits, camera))
         rows += [(name, value, INT32 if is_int else REAL32)
                  for name, value, is_int in extra or ()]  # e.g. the gimbal's (informational)
+        rows = [row for row in rows if row[0] not in absent]
+        self.read_only = frozenset(read_only)
         self._names = [name for name, _, _ in rows]
         self._values = {name: (float(value), ptype) for name, value, ptype in rows}
 
@@ -130,8 +137,9 @@ class ParamStore:
         return float(param.value)
 
     def set_from_wire(self, name: str, wire_value: float, wire_type: int) -> ParamValue | None:
-        """Apply a PARAM_SET; None if the name is unknown or the value is not usable."""
-        if name not in self._values:
+        """Apply a PARAM_SET; None if the name is unknown or read-only, or the value is not
+        usable."""
+        if name not in self._values or name in self.read_only:
             return None
         _, ptype = self._values[name]
         if ptype == INT32:

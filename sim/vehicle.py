@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.autopilot import AutopilotTiming, Window, make_autopilot
+from sim.autopilot import SEV_WARNING, AutopilotTiming, Window, make_autopilot
 from sim.camera import Camera
 from sim.clock import SimClock
 from sim.commands import CommandHandler, RejectFaults, command_from_message, is_for_us
@@ -69,6 +69,8 @@ class SimOptions:
     signing_key: bytes | None = None
     require_signing: bool = False
     gimbal: GimbalSpec = field(default_factory=GimbalSpec)
+    absent_params: tuple[str, ...] = ()  # --without-param
+    read_only_params: tuple[str, ...] = ()  # --read-only-param
 
 
 class Simulator:
@@ -104,7 +106,8 @@ class Simulator:
         self.gimbal = GimbalManager(opts.flavour, g, rng_gimbal, self.mav, self.mav_gimbal,
                                     self.clock.now_s, lambda: self.vehicle.yaw_rad, self.event)
         self.params = ParamStore(opts.flavour, opts.limits, opts.camera, opts.px4_trigger,
-                                 self.gimbal.params())
+                                 self.gimbal.params(), opts.absent_params,
+                                 opts.read_only_params)
         timing = AutopilotTiming(opts.estimate_ready_s, opts.failsafe_land_after_s,
                                  opts.gps_glitches,
                                  min_link_loss_s=opts.speedup * HOST_STALL_WALL_S)
@@ -222,6 +225,8 @@ class Simulator:
                 name = _param_name(msg.param_id)
                 if self.params.set_from_wire(name, msg.param_value, msg.param_type) is not None:
                     self.event("param_set", name=name, value=self.params.get(name))
+                elif name in self.params.read_only:
+                    self.say(SEV_WARNING, f"Param write denied ({name})")
                 index = self.params.index_of(name)
                 if index >= 0:
                     self._param_value(index)

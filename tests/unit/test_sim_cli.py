@@ -16,6 +16,8 @@ from sim.config import load_config
     ["--speedup", "0"], ["--speedup", "nan"], ["--link", "tcp:1.2.3.4:5"],
     ["--link", "udpout:127.0.0.1:notaport"], ["--loss", "1.5"], ["--outage", "3"],
     ["--require-signing"], ["--autopilot", "inav"], ["--signing-key", "/nonexistent/key"],
+    ["--without-param", "GUID_TIMEOUT"], ["--autopilot", "ardupilot", "--read-only-param",
+                                          "GUID_TIMEOUX"],
 ])
 def test_bad_arguments_are_one_line_and_exit_2(argv: list[str],
                                                capsys: pytest.CaptureFixture[str]) -> None:
