@@ -9,8 +9,10 @@ this sequencer replaces take-off, rows and landing:
    the mission file's georeference, upload them and download them back to compare
    (``link.mission_transfer``). A refusal (MISSION_ACK error) or a mismatch clears the
    vehicle's mission and ends the session REFUSED (exit 1).
-2. ArduPilot only: set FS_OPTIONS bit 1 (continue AUTO when the ground station is lost)
-   and WPNAV_RADIUS to ``settle_position_m``, read back.
+2. ArduPilot: set FS_OPTIONS bit 1 (continue AUTO when the ground station is lost)
+   and WPNAV_RADIUS to ``settle_position_m``; PX4: NAV_MC_ALT_RAD (a waypoint's height
+   acceptance) to the items' acceptance radius (``mission.items.acceptance_radius_m``);
+   read back.
 3. Arm in the hold mode (PX4 HOLD, ArduPilot GUIDED) and send MISSION_START.
 4. Follow MISSION_CURRENT and MISSION_ITEM_REACHED; log each camera confirmation as a
    capture of the next capture row, with the pose the vehicle reported, exactly as
@@ -48,7 +50,13 @@ from link.session import Abort, LinkLost, Reporter
 from mission.config import VehicleConfig
 from mission.frames import wrap_pi
 from mission.georef import Georef
-from mission.items import CAMERA_COMMANDS, NAV_COMMANDS, Command, build_mission
+from mission.items import (
+    CAMERA_COMMANDS,
+    NAV_COMMANDS,
+    Command,
+    acceptance_radius_m,
+    build_mission,
+)
 from mission.path import MissionPath
 
 FS_OPTIONS_CONTINUE_AUTO = 2  # ArduCopter FS_OPTIONS bit 1
@@ -136,6 +144,9 @@ class MissionModeFlight(Flight):
         if flavour.name == "ardupilot":
             self._set_params({"FS_OPTIONS": (None, True),
                               "WPNAV_RADIUS": (v.settle_position_m * 100.0, False)})
+        else:  # PX4 calls a waypoint reached within NAV_MC_ALT_RAD (0.8 m) of its height:
+            # a 1 m climb was photographed at 0.3 m/s, 0.2 m short (sim-vehicle)
+            self._set_params({"NAV_MC_ALT_RAD": (acceptance_radius_m(v, "px4"), False)})
         self.reporter.update(phase="upload")
         transfer = MissionTransfer(self.link, self.clock, v.command_timeout_s,
                                    v.command_retries, flavour.name)
@@ -281,7 +292,8 @@ class MissionModeFlight(Flight):
         raise Abort(Outcome.REFUSED, f"the vehicle did not set mission item {seq} current")
 
     def _set_params(self, wanted: dict[str, tuple[float | None, bool]]) -> None:
-        """Set ArduPilot parameters (None: OR in FS_OPTIONS' continue-AUTO bit), read back."""
+        """Set autopilot parameters (None: OR in ArduPilot's FS_OPTIONS continue-AUTO bit),
+        read back."""
         component = self.telemetry.autopilot_component
         now = self.session.read_params(tuple(wanted))
         for name, (value, integer) in wanted.items():

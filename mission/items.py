@@ -4,9 +4,10 @@ The items are the ones each autopilot's mission engine executes (docs/flying.md,
 "Mission items"):
 
 - **PX4**: ``NAV_TAKEOFF`` to the start, then per row ``NAV_WAYPOINT`` (param1 hold s,
-  param2 acceptance radius m, param4 yaw as a compass bearing), and after a capture row
-  ``IMAGE_START_CAPTURE`` (one image). PX4 runs a DO item once the waypoint before it is
-  reached and its hold has elapsed, so the image is taken at the pose, after the hold.
+  param2 acceptance radius m, ``acceptance_radius_m``; param4 yaw as a compass bearing),
+  and after a capture row ``IMAGE_START_CAPTURE`` (one image). PX4 runs a DO item once
+  the waypoint before it is reached and its hold has elapsed, so the image is taken at
+  the pose, after the hold.
 - **ArduPilot Copter**: it ignores NAV_WAYPOINT's yaw, so every waypoint is preceded by
   ``CONDITION_YAW`` (absolute bearing). ArduPilot runs the DO/condition items that
   follow a NAV item when that NAV item is complete (hold included), as the next NAV item
@@ -165,6 +166,24 @@ def _gimbal_control_item() -> MissionItem:
                        (-2.0, -2.0, -1.0, -1.0, 0.0, 0.0, 0.0))
 
 
+def acceptance_radius_m(vehicle: VehicleConfig, autopilot: str) -> float:
+    """NAV_WAYPOINT's param2: how close the vehicle must come for the autopilot to call
+    a waypoint reached and start its hold (then the camera item).
+
+    PX4 (``MissionBlock::is_mission_item_reached_or_completed``) takes param2 for a
+    multicopter when it is > 0 (else NAV_ACC_RAD), compares it with the horizontal
+    distance of its position estimate, and latches the first sample inside. The estimate
+    of a hovering PX4 wanders about 0.2 m (``expected_hover_error_m``): a radius below
+    that is met only when the wander happens to pass the point. So PX4 gets the radius
+    offboard mode arrives within, the larger of ``settle_position_m`` and
+    ``expected_hover_error_m``; the hold that follows lets the vehicle settle on the
+    pose. ArduPilot ignores param2 (WPNAV_RADIUS, set to ``settle_position_m``): its
+    items carry that value, for a file to say what the vehicle does."""
+    if autopilot == "px4":
+        return max(vehicle.settle_position_m, vehicle.expected_hover_error_m)
+    return vehicle.settle_position_m
+
+
 def build_mission(path: MissionPath, vehicle: VehicleConfig, georef: Georef, autopilot: str,
                   fence_m: tuple[np.ndarray, np.ndarray] | None = None) -> MissionPlan:
     """The mission items that fly ``path`` (cloud frame) on ``autopilot``.
@@ -180,7 +199,7 @@ def build_mission(path: MissionPath, vehicle: VehicleConfig, georef: Georef, aut
     lla = georef.to_wgs84(np.array([home_m] + [r.position_m for r in rows]))
     home, lla = lla[0], lla[1:]
     rel = lla[:, 2] - home[2]
-    radius = vehicle.settle_position_m
+    radius = acceptance_radius_m(vehicle, autopilot)
     rate_deg_s = math.degrees(vehicle.max_yaw_rate_rad_s)
     px4 = autopilot == "px4"
     first_yaw = _bearing_deg(georef, rows[0].yaw_rad)

@@ -95,8 +95,13 @@ class MissionServer:
     def __init__(self, flavour: str, mav: M.MAVLink, autopilot: Autopilot,
                  vehicle: Multicopter, camera: Camera, home: Home,
                  event: Callable[..., None], capacity: int = 0,
-                 gimbal: GimbalManager | None = None) -> None:
+                 gimbal: GimbalManager | None = None,
+                 estimate: Callable[[], tuple[float, float, float]] | None = None) -> None:
+        """``estimate``: the position estimate (NED m) PX4's waypoints are judged on, as
+        its navigator judges its own estimate; the true position without it. (The
+        ArduPilot flavour keeps judging the true position, as it always has.)"""
         self.flavour = flavour
+        self.estimate = estimate or (lambda: tuple(float(c) for c in vehicle.pos))
         self.gimbal = gimbal
         self.capacity = capacity  # items the vehicle can store (0: no limit)
         self.mav = mav
@@ -345,10 +350,14 @@ class MissionServer:
         if it.command == M.MAV_CMD_NAV_TAKEOFF:
             return abs(float(v.pos[2]) - t.down_m) < TAKEOFF_REACHED_M
         if self._reached_at_s is None:
-            d = math.dist((float(v.pos[0]), float(v.pos[1]), float(v.pos[2])),
-                          (t.north_m, t.east_m, t.down_m))
-            if d > self._radius_m(it):
-                return False
+            if self.flavour == "px4":  # MissionBlock: its estimate, horizontally within
+                n, e, d = self.estimate()  # the radius and within NAV_MC_ALT_RAD in height
+                if (math.hypot(n - t.north_m, e - t.east_m) > self._radius_m(it)
+                        or abs(d - t.down_m) > self.ap.params.get("NAV_MC_ALT_RAD")):
+                    return False
+            elif math.dist((float(v.pos[0]), float(v.pos[1]), float(v.pos[2])),
+                           (t.north_m, t.east_m, t.down_m)) > self._radius_m(it):
+                return False  # AC_WPNav: the 3D distance to the destination
             if (self.flavour == "px4" and t.yaw_rad is not None
                     and abs(wrap_pi(v.yaw_rad - t.yaw_rad)) > PX4_YAW_ACCEPT_RAD):
                 return False  # PX4 waits for the heading too (MIS_YAW_ERR)

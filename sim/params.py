@@ -41,6 +41,7 @@ def _px4_defaults(limits: VehicleLimits, trigger: bool) -> list[tuple[str, float
         ("COM_DL_LOSS_T", 10, INT32),
         ("NAV_DLL_ACT", 0, INT32),
         ("NAV_ACC_RAD", 2.0, REAL32),
+        ("NAV_MC_ALT_RAD", 0.8, REAL32),  # a waypoint's height acceptance (multicopter)
         ("RTL_RETURN_ALT", 10.0, REAL32),
         ("MPC_XY_VEL_MAX", limits.max_speed_h_m_s, REAL32),
         ("MPC_Z_VEL_MAX_UP", limits.max_speed_v_m_s, REAL32),

@@ -129,7 +129,8 @@ class Simulator:
                                        RejectFaults(opts.reject_commands), opts.nan_policy,
                                        self.event, self.gimbal, self.mav_gimbal)
         self.mission = MissionServer(opts.flavour, self.mav, self.ap, self.vehicle, self.camera,
-                                     opts.home, self.event, opts.mission_capacity, self.gimbal)
+                                     opts.home, self.event, opts.mission_capacity, self.gimbal,
+                                     self.telemetry.estimated_position)
         self.ap.has_mission = self.mission.has_mission
         self.ap.on_land = self.gimbal.landing
         self.emitters[M.MAVLINK_MSG_ID_MISSION_CURRENT] = self.mission.send_current

@@ -6,12 +6,14 @@ simulator's own record), through a 10 s link outage, and a mission the vehicle r
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from mission.path import read_path_csv
 from tests.integration.conftest import ROOT, read_jsonl
 from tests.integration.test_fly_mission import SMALL_PATH, _assert_captures_on_pose
 
@@ -19,20 +21,25 @@ pytestmark = pytest.mark.integration
 TEST_TIMEOUT_S = 90
 DEMO = ROOT / "configs" / "demo.yaml"
 SPEEDUP = 10
+PITCHED = Path(__file__).parent / "data" / "pitched_path.csv"
+PITCH_TOLERANCE_RAD = math.radians(2.0)  # vehicle.yaml's gimbal_pitch_tolerance_deg
+PITCHYAW = 1000  # MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW
 
 
 IDEAL_PX4 = "--sim-arg=--ideal"
 """Mission mode on the PX4 flavour flies an ideal vehicle: PX4's mission engine (and the
 stub's) moves on from a waypoint once the estimate is within the acceptance radius
-(param2 = settle_position_m, 0.1 m) and the hold is over, then shoots. With PX4-like
-wander (the default) it waits 5x as long for the estimate to come that close, and the
+(param2, the larger of settle_position_m and expected_hover_error_m: 0.2 m; in height
+NAV_MC_ALT_RAD, which the client sets to the same) and the hold is over, then shoots.
+With PX4-like wander (the default) the small path takes 23-32 s instead of 21 s, and the
 photograph is where the hold drifted to; the capture policy of offboard mode does not
 apply, and the tests here check the items' sequence and poses."""
 
 
-def _fly(tmp_path: Path, *args: str) -> tuple[subprocess.CompletedProcess, Path]:
+def _fly(tmp_path: Path, *args: str, path: Path = SMALL_PATH
+         ) -> tuple[subprocess.CompletedProcess, Path]:
     log_dir = tmp_path / "log"
-    cmd = [sys.executable, "-m", "link.cli", str(SMALL_PATH), "--mode", "mission",
+    cmd = [sys.executable, "-m", "link.cli", str(path), "--mode", "mission",
            "--config", str(DEMO), "--log-dir", str(log_dir), "--dry-run", "--speedup",
            str(SPEEDUP), "--sim-arg=--state-log-rate=50", *args]
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=80)
@@ -56,6 +63,27 @@ def test_mission_mode_confirms_every_capture_at_its_pose(tmp_path: Path, autopil
     assert states and all(r["mode"] == mode for r in states), "flown by the autopilot alone"
     assert not [r for r in sim if r.get("event") == "command" and r["command"] == 84], \
         "mission mode sends no offboard setpoints"
+
+
+def test_px4_mission_mode_photographs_a_pitched_path_at_its_poses(tmp_path: Path):
+    """The pitched path in PX4 mission mode: the navigator itself sends each capture row's
+    DO_GIMBAL_MANAGER_PITCHYAW (after the take-off, in path order), and the simulator's
+    truth at every photograph is the planned pose (ideal vehicle: within 0.15 m, slower
+    than 0.1 m/s, heading within 3 deg) with the planned pitch (within 2 deg)."""
+    done, log_dir = _fly(tmp_path, IDEAL_PX4, path=PITCHED)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr
+    _assert_captures_on_pose(log_dir, PITCHED)
+    path = read_path_csv(PITCHED)
+    planned = [path.rows[i].pitch_rad for i in path.captures]
+    sim = read_jsonl(log_dir / "sim_state.jsonl")
+    started = next(r["t_s"] for r in sim if r.get("event") == "mission_item")
+    pointed = [r["target_pitch_rad"] for r in sim if r.get("event") == "gimbal_command"
+               and r["command"] == PITCHYAW and r["t_s"] > started]
+    assert pointed[:len(planned)] == pytest.approx(planned), pointed
+    shots = [r for r in sim if r["kind"] == "capture" and r["result"] == 1]
+    got = [s["gimbal_pitch_rad"] for s in shots]
+    assert got == pytest.approx(planned, abs=PITCH_TOLERANCE_RAD), got
+    assert min(planned) < -0.5 and max(planned) > 0.1, "the path really pitches"
 
 
 def test_px4_mission_mode_through_a_10_s_outage(tmp_path: Path):

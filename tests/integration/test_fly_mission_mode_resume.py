@@ -88,7 +88,9 @@ def _images(state_log: Path) -> int:
 # Slower, for the resumed client to be back while the vehicle still flies; ArduPilot's
 # CAMERA_FEEDBACK cannot be asked for again: an image taken while no client listened is
 # proven only by a later one's img_idx, so the client must be back before the last image.
-@pytest.mark.parametrize(("autopilot", "speedup"), [("px4", 4), ("ardupilot", 3)])
+# PX4 at 3x since its waypoints are reached within the hover error (0.2 m): its mission
+# ends 26 simulated s after the resumed client is back, 9 wall s at 3x (6 s at 4x).
+@pytest.mark.parametrize(("autopilot", "speedup"), [("px4", 3), ("ardupilot", 3)])
 def test_sigkill_mid_mission_then_resume_in_the_air(tmp_path: Path, autopilot: str,
                                                     speedup: float):
     log_dir = tmp_path / "log"

@@ -228,6 +228,8 @@ def test_mavsdk_flies_the_mission_through_a_10_s_outage(tmp_path: Path, demo,
                 param.set_param_float("WPNAV_RADIUS", 10.0)  # cm: reach each pose closely
                 items = _import_waypoints(raw, file)
             else:
+                # a waypoint's height acceptance, 0.8 m at factory: the .plan's 0.2 m
+                Param(system).set_param_float("NAV_MC_ALT_RAD", 0.2)
                 items = raw.import_qgroundcontrol_mission(str(file)).mission_items
             raw.upload_mission(items)
             _arm_when_ready(action)

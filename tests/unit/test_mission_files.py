@@ -6,6 +6,7 @@ gets, the refusals (no georef, unsupported items), and the two CLIs on real file
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -20,7 +21,7 @@ from mission.config import load_mission_config
 from mission.errors import InputError
 from mission.export import export_text, read_mission_file
 from mission.georef import Georef
-from mission.items import Command, build_mission, mission_path
+from mission.items import Command, acceptance_radius_m, build_mission, mission_path
 from mission.path import read_path_csv
 from mission.qgc_plan import format_plan, parse_plan
 from mission.qgc_wpl import format_waypoints, parse_waypoints
@@ -148,6 +149,27 @@ def test_the_take_off_point_is_home_and_the_first_row_its_height_above(demo) -> 
     assert takeoff.command == Command.NAV_TAKEOFF
     assert takeoff.params[6] == pytest.approx(config.vehicle.takeoff_height_m, abs=MM)
     assert plan.items[-1].command == Command.NAV_LAND
+
+
+def test_px4_waypoints_are_reached_within_the_hover_error(demo) -> None:
+    """PX4 calls a waypoint reached when its estimate comes within param2 (horizontally):
+    the demo vehicle settles at 0.10 m but hovers 0.2 m off (expected_hover_error_m), so
+    its waypoints carry 0.2 m; a vehicle that settles at 0.3 m gets 0.3 m. ArduPilot
+    ignores param2 (its WPNAV_RADIUS is set to settle_position_m): 0.10 m, as it flies."""
+    config, georef = demo
+    v = config.vehicle
+    assert (v.settle_position_m, v.expected_hover_error_m) == (0.10, 0.2)
+    path = read_path_csv(SMALL_PATH)
+
+    def radii(vehicle, autopilot: str) -> set[float]:
+        items = build_mission(path, vehicle, georef, autopilot).items
+        return {i.params[1] for i in items if i.command == Command.NAV_WAYPOINT}
+    assert acceptance_radius_m(v, "px4") == 0.2 and radii(v, "px4") == {0.2}
+    assert acceptance_radius_m(v, "ardupilot") == 0.10 and radii(v, "ardupilot") == {0.10}
+    loose = dataclasses.replace(v, settle_position_m=0.3)
+    assert radii(loose, "px4") == {0.3} and radii(loose, "ardupilot") == {0.3}
+    still = dataclasses.replace(v, expected_hover_error_m=0.0)
+    assert radii(still, "px4") == {0.10}
 
 
 def test_each_autopilot_gets_the_camera_and_yaw_items_it_executes(demo) -> None:
