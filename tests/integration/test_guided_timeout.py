@@ -8,25 +8,38 @@ state log."""
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
 from collections import Counter
 from pathlib import Path
 
 import pytest
 
 from tests.integration.faults_support import (
+    ROOT,
     SMALL_PATH_CAPTURE_ROWS,
     assert_landed_disarmed,
     flight_records,
     fly,
+    fly_cmd,
+    free_udp_port,
+    log_has,
     logged_captures,
+    popen,
+    sim_cmd,
     sim_events,
     sim_log,
+    stop,
+    wait_until,
 )
+from tests.integration.sim_client import Gcs, mavlink
 from tests.integration.sitl import read_tlog
 
 pytestmark = pytest.mark.integration
 TEST_TIMEOUT_S = 60
 SPEEDUP = 20
+TAKE_OVER_SPEEDUP = 10  # wider windows to kill the client in the air
 POSITION_ONLY = 2552  # position + yaw (velocity, acceleration and yaw rate ignored)
 WITH_ACCELERATION = 2048  # position, velocity, acceleration and yaw
 NOTE = ("could not set GUID_TIMEOUT to 0.25 s: flying with position-only setpoints (a "
@@ -76,3 +89,60 @@ def test_feed_forward_needs_guided_timeout_set(tmp_path: Path, firmware: str):
     denied = [r for r in sim_events(sim, "statustext")
               if r["text"] == "Param write denied (GUID_TIMEOUT)"]
     assert bool(denied) is (firmware == "read-only")
+
+
+def _factory_gcs_failsafe_off(port: int) -> None:
+    """FS_GCS_ENABLE 0, ArduCopter's factory value (the stub's default is 5, Land): the
+    vehicle keeps its GUIDED target while no client listens."""
+    gcs = Gcs(port, speedup=TAKE_OVER_SPEEDUP)
+    try:
+        assert gcs.wait_heartbeat(5) is not None
+        for _ in range(5):
+            gcs.m.mav.param_set_send(1, 1, b"FS_GCS_ENABLE", 0.0, mavlink.MAV_PARAM_TYPE_INT32)
+            if gcs.recv("PARAM_VALUE", 1.0, lambda m: m.param_id == "FS_GCS_ENABLE"
+                        and m.param_value == 0.0) is not None:
+                return
+        raise AssertionError("FS_GCS_ENABLE not set")
+    finally:
+        gcs.close()
+
+
+def test_a_take_over_in_the_air_falls_back_too(tmp_path: Path):
+    """--resume taking over a flying ArduPilot whose firmware lacks GUID_TIMEOUT: the
+    take-over tries to set it before its first setpoint and, unanswered, flies
+    position-only as the first session did (no feed-forward mask in the .tlog of either
+    session); every capture once, landed."""
+    port = free_udp_port()
+    log_dir = tmp_path / "log"
+    log_dir.mkdir()
+    state_log = tmp_path / "sim_state.jsonl"
+    sim = popen(sim_cmd(port, state_log, "--autopilot", "ardupilot", "--seed", "5",
+                        "--without-param", "GUID_TIMEOUT", speedup=TAKE_OVER_SPEEDUP))
+    link = f"udpin:127.0.0.1:{port}"
+    try:
+        _factory_gcs_failsafe_off(port)
+        client = popen(fly_cmd(log_dir, "--link", link), stdout=tmp_path / "first.out")
+        try:
+            wait_until(lambda: log_has(log_dir, lambda r: r["event"] == "capture"), 40,
+                       "the first capture")
+            os.kill(client.pid, signal.SIGKILL)
+            client.wait(timeout=5)
+        finally:
+            stop(client)
+        resumed = subprocess.run(fly_cmd(log_dir, "--link", link, "--resume", str(log_dir)),
+                                 cwd=ROOT, capture_output=True, text=True, timeout=50)
+    finally:
+        stop(sim)
+    out = resumed.stdout + resumed.stderr
+    assert resumed.returncode == 0, out
+    records = flight_records(log_dir)
+    second = records[[i for i, r in enumerate(records) if r["event"] == "session_start"][1]:]
+    events = [r["event"] for r in second]
+    assert "taken_over" in events and "armed_by_client" not in events
+    assert events.index("feed_forward_off") < events.index("taken_over"), events
+    assert NOTE in out
+    masks = _sent_masks(log_dir)
+    assert set(masks) == {POSITION_ONLY} and masks[POSITION_ONLY] > 100, masks
+    assert Counter(r["row"] for r in logged_captures(records)) == Counter(
+        SMALL_PATH_CAPTURE_ROWS)
+    assert_landed_disarmed(sim_log(state_log))
