@@ -134,12 +134,18 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
         bgr = cv2.imdecode(np.fromfile(photos[k].path, np.uint8), cv2.IMREAD_COLOR)
         warped = cv2.warpPerspective(bgr, shift @ to_mosaic[k], (x1 - x0, y1 - y0),
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-        return warped.astype(np.int16), (seam & edge) * 255, (int(x0), int(y0))
+        # fed as 8 bit: the blender's pyramid is int16 either way (the same result)
+        return warped, (seam & edge) * 255, (int(x0), int(y0))
 
-    def strip(rows: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-        """Blend the mosaic's rows (start, end) with their own blender: (BGR, mask)."""
+    image = np.empty((grid.height_px, grid.width_px, 3), np.uint8)
+    valid = np.empty((grid.height_px, grid.width_px), bool)
+
+    def strip(rows: tuple[int, int]) -> None:
+        """Blend the mosaic's rows (start, end) with their own blender, into image and valid
+        (converted to 8 bit here, on the strip's own worker)."""
         lo = max(rows[0] - STRIP_MARGIN_PX, 0)
         hi = min(rows[1] + STRIP_MARGIN_PX, grid.height_px)
+        out, seen = image[rows[0]:rows[1]], valid[rows[0]:rows[1]]
         blender = cv2.detail_MultiBandBlender(0, BANDS)
         blender.prepare((0, lo, grid.width_px, hi - lo))
         fed = 0
@@ -149,10 +155,14 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
                 blender.feed(*item)
                 fed += 1
         if fed == 0:
-            return (np.zeros((rows[1] - rows[0], grid.width_px, 3), np.int16),
-                    np.zeros((rows[1] - rows[0], grid.width_px), np.uint8))
+            out[:] = 0
+            seen[:] = False
+            return
         result, mask = blender.blend(None, None)
-        return result[rows[0] - lo:rows[1] - lo], mask[rows[0] - lo:rows[1] - lo]
+        own = slice(rows[0] - lo, rows[1] - lo)
+        np.copyto(out, np.clip(result[own], 0, 255, out=result[own]), casting="unsafe")
+        np.greater(mask[own], 0, out=seen)
+        out[~seen] = 0
 
     # one strip of rows per worker, each with its own blender (OpenCV releases the GIL);
     # strips start on the coarsest band's grid and overlap by its reach, so they join
@@ -161,11 +171,6 @@ def compose(photos: list[Photo], reg: Registration, grid: Grid) -> Composite:
     cuts = [min(-(-grid.height_px * n // STRIPS // step) * step, grid.height_px)
             for n in range(STRIPS + 1)]
     with ThreadPoolExecutor(STRIPS) as pool:
-        parts = list(pool.map(strip, [(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True)
-                                      if b > a]))
-    result = np.vstack([p[0] for p in parts])
-    valid = np.vstack([p[1] for p in parts]) > 0
-    np.clip(result, 0, 255, out=result)
-    image = result.astype(np.uint8)
-    image[~valid] = 0
+        list(pool.map(strip, [(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True)
+                              if b > a]))
     return Composite(image, valid, count)

@@ -17,6 +17,7 @@ import numpy as np
 
 from imaging.compose import SEAM_REDUCTION, Composite, Grid, compose, make_grid
 from imaging.image_set import Photo, load_photos
+from imaging.mosaic_file import FORMATS, LARGE_PX, file_name, write_mosaic
 from imaging.plane_of_interest import PlanTarget, read_plan
 from imaging.register import Registration, footprint, register, source_gsd
 from mission.config import load_camera
@@ -39,8 +40,9 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Build the orthographic mosaic of the plane of "
                 "interest: initial placement from the logged poses and the plan's plane, "
                 "refined by SIFT matches over all overlaps and one joint adjustment, seams "
-                "blended by multi-band blending. Writes mosaic.png, mosaic.json and "
-                "coverage.png into -o DIR. Without --flight or --plan: feature-only "
+                "blended by multi-band blending. Writes mosaic.png (a tiled TIFF, mosaic.tif, "
+                f"above {LARGE_PX // 1_000_000} Mpx), mosaic.json and coverage.png into -o DIR. "
+                "Without --flight or --plan: feature-only "
                 "registration in the frame of one reference photo.",
                 epilog="example: stitch-mosaic out/flight/images --plan out/plan/plan.json "
                 "--flight out/flight/flight.jsonl -o out/mosaic")
@@ -56,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"uncertainty of a logged pose, m (default {POSE_SIGMA_M})")
     p.add_argument("--no-refine", action="store_true",
                    help="place the photos by their logged poses alone (for comparison)")
+    p.add_argument("--format", choices=FORMATS, default="auto",
+                   help="mosaic file: auto (PNG, or a tiled pyramidal TIFF above "
+                   f"{LARGE_PX // 1_000_000} Mpx), png or tiff")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="DIR")
     return p
 
@@ -115,7 +120,7 @@ def _coverage_png(comp: Composite, path: Path, target_mask_note: str) -> None:
 
 
 def _report(photos: list[Photo], reg: Registration, grid: Grid, target: PlanTarget | None,
-            comp: Composite, times: dict) -> dict:
+            comp: Composite, times: dict, image_file: str) -> dict:
     scale = 1.0 / grid.resolution  # plane units -> mosaic px
     pairs = []
     for m, before, after in zip(reg.matches, reg.adjusted.residual_before,
@@ -145,6 +150,7 @@ def _report(photos: list[Photo], reg: Registration, grid: Grid, target: PlanTarg
                  else
                  "feature-only registration (no poses or no plane): the mosaic is in the "
                  "frame of the reference photo; its scale on the object is unknown"),
+        "image_file": image_file,
         "plane": plane,
         "plane_units": reg.plane_units,
         "plane_to_pixel": grid.to_pixel.round(9).tolist(),
@@ -171,8 +177,10 @@ def _report(photos: list[Photo], reg: Registration, grid: Grid, target: PlanTarg
 
 
 def stitch(images: Path, plan: Path | None, flight: Path | None, camera: Path | None,
-           gsd: float | None, pose_sigma_m: float, out: Path, refine: bool = True) -> dict:
-    """Build and write the mosaic; returns what mosaic.json holds."""
+           gsd: float | None, pose_sigma_m: float, out: Path, refine: bool = True,
+           fmt: str = "auto") -> dict:
+    """Build and write the mosaic (``fmt``: auto, png or tiff); returns what mosaic.json
+    holds."""
     times = {}
     t0 = time.perf_counter()
     cam = load_camera(camera) if camera is not None else None
@@ -196,14 +204,15 @@ def stitch(images: Path, plan: Path | None, flight: Path | None, camera: Path | 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        cv2.imwrite(str(tmp / "mosaic.png"), comp.image,
-                    [cv2.IMWRITE_PNG_COMPRESSION, 1,
-                     cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
+        image_file = file_name(grid.width_px, grid.height_px, fmt)
+        in_metres = reg.mode != "features only"
+        write_mosaic(tmp / image_file, comp.image,
+                     np.linalg.inv(grid.to_pixel) if in_metres else None)
         _coverage_png(comp, tmp / "coverage.png",
                       "area to cover: plan cells" if target else "")
         times["write"] = time.perf_counter() - t
         times["total"] = time.perf_counter() - t0
-        report = _report(photos, reg, grid, target, comp, times)
+        report = _report(photos, reg, grid, target, comp, times, image_file)
         (tmp / "mosaic.json").write_text(json.dumps(report, indent=1) + "\n")
         if out.exists():
             shutil.rmtree(out)
@@ -218,11 +227,12 @@ def _main(argv: Sequence[str] | None) -> int:
     if args.gsd is not None and not 1e-5 <= args.gsd <= 1.0:
         raise InputError(f"--gsd {args.gsd}: must be between 1e-5 and 1 m/px")
     report = stitch(args.images, args.plan, args.flight, args.camera, args.gsd,
-                    args.pose_sigma, args.out, refine=not args.no_refine)
+                    args.pose_sigma, args.out, refine=not args.no_refine, fmt=args.format)
     res = report["residuals_px"]["after_adjustment"]
     print(f"{PROG}: {len(report['images_used'])} photos used, "
           f"{len(report['images_rejected'])} rejected ({report['mode']}); "
-          f"{report['size_px'][0]} x {report['size_px'][1]} px; match residual median "
+          f"{report['image_file']} {report['size_px'][0]} x {report['size_px'][1]} px; "
+          "match residual median "
           f"{res['median']} px; coverage {100 * report['coverage']['share_of_area_to_cover']:.2f} %"
           f", {len(report['coverage']['holes'])} holes; {report['times_s']['total']:.1f} s "
           f"-> {args.out}")

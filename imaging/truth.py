@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from imaging.church_render import ChurchModel, build_atlas
+from imaging.mosaic_file import read_mosaic
 from imaging.pinhole import PlaneFrame
 
 TILE_PX = 256
@@ -163,11 +164,11 @@ def evaluate(mosaic_rgb: np.ndarray, model: ChurchModel, plane: PlaneFrame,
 
 
 def evaluate_dir(mosaic_dir: Path, scene_dir: Path, tile_px: int = TILE_PX) -> dict:
-    """evaluate() on a stitch-mosaic output directory (mosaic.png, mosaic.json)."""
+    """evaluate() on a stitch-mosaic output directory (mosaic.json and its image file)."""
     from imaging.church_render import load_church
 
     report = json.loads((Path(mosaic_dir) / "mosaic.json").read_text(encoding="utf-8"))
-    bgr = cv2.imread(str(Path(mosaic_dir) / "mosaic.png"), cv2.IMREAD_COLOR)
+    bgr = read_mosaic(Path(mosaic_dir) / report.get("image_file", "mosaic.png"))
     p = report["plane"]
     plane = PlaneFrame(tuple(p["origin_m"]), tuple(p["u"]), tuple(p["v"]))
     return evaluate(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), load_church(scene_dir), plane,

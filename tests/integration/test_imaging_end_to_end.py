@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from imaging.mosaic_file import read_mosaic
 from imaging.truth import evaluate_dir
 from mission.config import load_mission_config
 from scenes.church import SceneSpec, ensure_scene
@@ -67,9 +68,9 @@ def flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return base
 
 
-def _stitch(base: Path, images: Path, out: Path) -> dict:
+def _stitch(base: Path, images: Path, out: Path, *extra: str) -> dict:
     done = _run("imaging.stitch_cli", str(images), "--plan", str(base / "plan.json"),
-                "--flight", str(base / "flight" / "flight.jsonl"), "-o", str(out))
+                "--flight", str(base / "flight" / "flight.jsonl"), "-o", str(out), *extra)
     assert done.returncode == 0, done.stderr
     return json.loads((out / "mosaic.json").read_text())
 
@@ -113,6 +114,21 @@ def test_mosaic_matches_the_true_texture(flight: Path):
     assert truth["error_px"]["median"] <= 1.0
     assert truth["error_px"]["max"] <= 3.0
     assert truth["ssim"] > 0.8
+
+
+def test_the_tiff_mosaic_is_the_png_mosaic(flight: Path):
+    # the format a large mosaic gets, forced here on the small one; the truth reads it
+    tiff = _stitch(flight, flight / "flight" / "images", flight / "mosaic_tif",
+                   "--format", "tiff")
+    png = _stitch(flight, flight / "flight" / "images", flight / "mosaic_png")
+    assert (tiff["image_file"], png["image_file"]) == ("mosaic.tif", "mosaic.png")
+    assert not (flight / "mosaic_tif" / "mosaic.png").exists()
+    image = read_mosaic(flight / "mosaic_tif" / "mosaic.tif")
+    assert image.shape == (tiff["size_px"][1], tiff["size_px"][0], 3)
+    assert np.array_equal(image, read_mosaic(flight / "mosaic_png" / "mosaic.png"))
+    truth = evaluate_dir(flight / "mosaic_tif", load_mission_config(DEMO).cloud_path.parent,
+                         tile_px=64)
+    assert truth["error_px"]["median"] <= 1.0 and truth["ssim"] > 0.8
 
 
 def test_a_missing_photograph_leaves_a_reported_hole(flight: Path):

@@ -89,7 +89,8 @@ def test_an_image_with_no_pose_and_no_overlap_is_named(tmp_path: Path):
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("args, text", [(["--gsd", "0"], "--gsd")])
+@pytest.mark.parametrize("args, text", [(["--gsd", "0"], "--gsd"),
+                                        (["--format", "jpeg"], "--format")])
 def test_bad_options(tmp_path: Path, args: list[str], text: str):
     write_jpeg(tmp_path / "IMG_0000.jpg", np.zeros((30, 40, 3), np.uint8), 0.0246, 3.3e-5,
                8.0, None)
