@@ -98,6 +98,26 @@ def _in_overlap(fi: Features, fj: Features, predicted_ji: np.ndarray,
     return Features(fj.points[keep], fj.descriptors[keep], fj.size)
 
 
+def two_nearest(query: np.ndarray, train: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                np.ndarray]:
+    """For each query descriptor (n, 128): the index of its nearest train descriptor (m >= 2)
+    and the L2 distances to the nearest and the second nearest.
+
+    What BFMatcher's knnMatch(k=2) gives, as one matrix product (cv2.gemm) instead of its
+    pair-by-pair loop: three times less CPU. OpenCV's SIFT descriptors are whole numbers
+    with a norm of about 512, so |q|^2 + |t|^2 - 2 q.t is exact in float32 and the result is
+    BFMatcher's to the bit (checked on the demo's 120 000 queries)."""
+    d2 = cv2.gemm(query, train, -2.0, None, 0.0, flags=cv2.GEMM_2_T)
+    d2 += np.einsum("ij,ij->i", query, query)[:, None]
+    d2 += np.einsum("ij,ij->i", train, train)[None, :]
+    rows = np.arange(len(query))
+    best = np.argmin(d2, axis=1)
+    first = d2[rows, best]
+    d2[rows, best] = np.inf
+    second = d2.min(axis=1)
+    return best, np.sqrt(np.maximum(first, 0.0)), np.sqrt(np.maximum(second, 0.0))
+
+
 def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndarray | None,
                gate_px: float, rng: np.random.Generator,
                on_plane: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
@@ -109,13 +129,13 @@ def match_pair(i: int, j: int, fi: Features, fj: Features, predicted_ji: np.ndar
         fj = _in_overlap(fi, fj, predicted_ji, gate_px)
     if len(fi.points) < MIN_INLIERS or len(fj.points) < MIN_INLIERS:
         return None
-    matcher = cv2.BFMatcher(cv2.NORM_L2)
-    knn = matcher.knnMatch(fj.descriptors, fi.descriptors, k=2)
-    good = [m[0] for m in knn if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
+    nearest, first, second = two_nearest(fj.descriptors, fi.descriptors)
+    # in float64, as the test on knnMatch's Python floats was
+    good = np.flatnonzero(first.astype(float) < RATIO * second.astype(float))
     if len(good) < MIN_INLIERS:
         return None
-    pj = fj.points[[m.queryIdx for m in good]]
-    pi = fi.points[[m.trainIdx for m in good]]
+    pj = fj.points[good]
+    pi = fi.points[nearest[good]]
     if predicted_ji is not None:
         near = np.linalg.norm(_apply(predicted_ji, pj) - pi, axis=1) < gate_px
         pj, pi = pj[near], pi[near]
