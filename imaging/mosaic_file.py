@@ -22,7 +22,9 @@ LARGE_PX = 100_000_000
 """Mosaics of more pixels than this (300 MB of RGB decoded) are written as a tiled TIFF."""
 TILE_PX = 512
 PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
-              cv2.IMWRITE_PNG_STRATEGY_RLE, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_PAETH]
+              cv2.IMWRITE_PNG_STRATEGY_RLE]
+if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # newer OpenCV only; older ones let libpng choose
+    PNG_PARAMS += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_PAETH]
 """Fastest deflate level; one fixed filter (Paeth) instead of libpng's per-row trial of all
 five: 40 % less CPU for the demo's 55 Mpx at the same size (15 MB)."""
 FORMATS = ("auto", "png", "tiff")
