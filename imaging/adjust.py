@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from imaging.features import PairMatch
@@ -140,7 +141,13 @@ def adjust(initial: list[np.ndarray], centres: list[np.ndarray], half_sizes: lis
             normal[sj, si] -= cross.T
             rhs[si] -= np.einsum("n,nka,nk->a", w, ji, r)
             rhs[sj] += np.einsum("n,nka,nk->a", w, jj, r)
-        step = np.linalg.solve(normal, rhs).reshape(n, NPAR)
+        # OpenCV's Cholesky, not LAPACK's: OpenBLAS wakes its threads even for this
+        # 4n x 4n system and they spin afterwards (2-3x the adjustment's CPU, 25-100 ms a
+        # solve instead of under 1 ms on a loaded machine); the normal matrix is SPD
+        ok, step = cv2.solve(normal, rhs[:, None], flags=cv2.DECOMP_CHOLESKY)
+        if not ok:  # not positive definite: cannot happen with the priors, but be exact
+            step = np.linalg.solve(normal, rhs)
+        step = step.reshape(n, NPAR)
         params += step
         if np.max(np.abs(step[:, 2:4])) < 1e-6 * max(match_sigma, 1e-12):
             break
