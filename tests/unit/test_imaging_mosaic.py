@@ -7,12 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from imaging.adjust import adjust, apply_h
 from imaging.exif import write_jpeg
-from imaging.features import PairMatch
+from imaging.features import PairMatch, two_nearest
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -106,3 +107,19 @@ def test_render_images_needs_a_dry_run_log(tmp_path: Path):
         f"render-images: error: {tmp_path / 'sim_state.jsonl'}: missing (render-images needs a "
         "fly-mission --dry-run log directory)"]
     assert not (tmp_path / "images").exists()
+
+
+def test_two_nearest_is_bfmatcher_to_the_bit():
+    # the matrix-product matcher against OpenCV's brute force on real SIFT descriptors
+    rng = np.random.default_rng(3)
+    base = cv2.GaussianBlur(rng.integers(0, 255, (480, 640), np.uint8), (0, 0), 2.0)
+    moved = np.roll(base, (7, 11), axis=(0, 1))
+    sift = cv2.SIFT_create(nfeatures=1500)
+    _, query = sift.detectAndCompute(base, None)
+    _, train = sift.detectAndCompute(moved, None)
+    assert len(query) > 300 and len(train) > 300
+    nearest, first, second = two_nearest(query, train)
+    knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(query, train, k=2)
+    assert np.array_equal(nearest, [m[0].trainIdx for m in knn])
+    assert np.array_equal(first, np.float32([m[0].distance for m in knn]))
+    assert np.array_equal(second, np.float32([m[1].distance for m in knn]))
