@@ -108,11 +108,14 @@ def _records(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
-def run_once(tree: Path, path: Path, speedup: float, log_dir: Path) -> dict:
-    """One dry run of ``path`` at ``speedup`` with the code in ``tree``."""
+def run_once(tree: Path, path: Path, speedup: float, log_dir: Path,
+             sim_args: tuple[str, ...] = ()) -> dict:
+    """One dry run of ``path`` at ``speedup`` with the code in ``tree``; ``sim_args`` go
+    to sim-vehicle (fly-mission's ``--sim-arg``)."""
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, "-m", "link.cli", str(path), "--config", CONFIG, "--dry-run",
            "--speedup", f"{speedup:g}", "--log-dir", str(log_dir)]
+    cmd += [f"--sim-arg={arg}" for arg in sim_args]
     started = time.monotonic()
     proc = subprocess.Popen(cmd, cwd=tree, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
@@ -185,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="fly this path.csv instead of planning the demo")
     parser.add_argument("--against", type=Path, default=None,
                         help="also fly with the code in this folder, alternating")
+    parser.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
+                        help="pass ARG to sim-vehicle, e.g. --sim-arg=--ideal (repeatable)")
     args = parser.parse_args(argv)
     speedups = [float(s) for s in args.speedups.split(",")]
     trees = {"this tree": ROOT}
@@ -199,14 +204,14 @@ def main(argv: list[str] | None = None) -> int:
             for speedup in speedups:
                 for name, tree in trees.items():
                     log_dir = work / f"{name.replace(' ', '_')}-{speedup:g}x-{repeat}"
-                    row = run_once(tree, path, speedup, log_dir)
+                    row = run_once(tree, path, speedup, log_dir, tuple(args.sim_arg))
                     runs[name][speedup].append(row)
                     print(f"{name} {speedup:g}x run {repeat + 1}: client CPU "
                           f"{row['client_cpu_s']:.2f} s, T sim {row['sim_s']:.1f} s, wall "
                           f"{row['wall_s']:.2f} s", file=sys.stderr, flush=True)
     load = os.getloadavg()
-    print(f"demo mission {path.name}; load average {load[0]:.1f} at the end; "
-          f"{os.cpu_count()} CPUs")
+    print(f"demo mission {path.name}; sim-vehicle {' '.join(args.sim_arg) or '(defaults)'}; "
+          f"load average {load[0]:.1f} at the end; {os.cpu_count()} CPUs")
     tables = {name: [medians(runs[name][s]) for s in speedups] for name in trees}
     for name, table in tables.items():
         print_table(f"{name}: {trees[name]}", table)

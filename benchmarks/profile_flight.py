@@ -9,6 +9,7 @@ also writes the merged pstats for ``python -m pstats`` or snakeviz. Profiling sl
 each Python call down, so read the shares, not the absolute seconds.
 
     python benchmarks/profile_flight.py --path out/plan/path.csv --speedup 20
+    python benchmarks/profile_flight.py --speedup 1 --sim-arg=--ideal   # the still stub
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speedup", type=float, default=20.0)
     parser.add_argument("--top", type=int, default=30, help="functions to list")
     parser.add_argument("--out", type=Path, default=None, help="write the merged pstats")
+    parser.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
+                        help="pass ARG to sim-vehicle, e.g. --sim-arg=--ideal (repeatable)")
     args = parser.parse_args(argv)
 
     per_thread: list[tuple[str, cProfile.Profile]] = []
@@ -55,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         from link import cli  # imports are part of what the client costs
 
         code = cli.main([str(args.path), "--config", args.config, "--dry-run",
-                         "--speedup", f"{args.speedup:g}", "--log-dir", tmp])
+                         "--speedup", f"{args.speedup:g}", "--log-dir", tmp,
+                         *(f"--sim-arg={arg}" for arg in args.sim_arg)])
         main_profile.disable()
     threading.Thread.run = original_run  # type: ignore[method-assign]
     print(f"\nexit {code}; CPU seconds per thread (profiled, so inflated):")

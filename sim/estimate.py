@@ -52,14 +52,22 @@ class SmoothNoise:
         self.phase = rng.uniform(0.0, 2.0 * math.pi, (3, COMPONENTS))
         scale = np.array([1.0, 1.0, VERTICAL_SHARE])[:, None]
         self.amplitude = std_m * math.sqrt(2.0 / COMPONENTS) * scale * np.ones((3, COMPONENTS))
+        # the same terms as Python floats: evaluated several times per loop wake-up, where
+        # numpy's per-call cost on (3, 4) arrays was most of the price
+        self._terms = [list(zip(a, w, p, strict=True)) for a, w, p in
+                       zip(self.amplitude.tolist(), self.omega.tolist(), self.phase.tolist(),
+                           strict=True)]
 
     def value(self, t_s: float) -> np.ndarray:
         """(3,) metres at t_s."""
-        return (self.amplitude * np.sin(self.omega * t_s + self.phase)).sum(axis=1)
+        sin = math.sin
+        return np.array([sum(a * sin(w * t_s + p) for a, w, p in axis) for axis in self._terms])
 
     def rate(self, t_s: float) -> np.ndarray:
         """(3,) metres per second at t_s."""
-        return (self.amplitude * self.omega * np.cos(self.omega * t_s + self.phase)).sum(axis=1)
+        cos = math.cos
+        return np.array([sum(a * w * cos(w * t_s + p) for a, w, p in axis)
+                         for axis in self._terms])
 
 
 class HoverWander:

@@ -57,6 +57,29 @@ class Target:
     land: bool = False
 
 
+class _State:
+    """A Multicopter's integrated state as Python floats, for the duration of one step()."""
+
+    __slots__ = ("pn", "pe", "pd", "vn", "ve", "vd", "tn", "te", "td", "tvn", "tve", "tvd",
+                 "off_n", "off_e", "off_d", "on_ground")
+
+    def __init__(self, v: Multicopter) -> None:
+        self.pn, self.pe, self.pd = v.pos.tolist()
+        self.vn, self.ve, self.vd = v.vel.tolist()
+        self.tn, self.te, self.td = v._tracked.tolist()
+        self.tvn, self.tve, self.tvd = v._tracked_v.tolist()
+        self.off_n, self.off_e, self.off_d = (float(x) for x in v.goal_offset)
+        self.on_ground = v.on_ground
+
+    def store(self, v: Multicopter) -> None:
+        """Write the state back into the vehicle's arrays."""
+        v.pos[0], v.pos[1], v.pos[2] = self.pn, self.pe, self.pd
+        v.vel[0], v.vel[1], v.vel[2] = self.vn, self.ve, self.vd
+        v._tracked[0], v._tracked[1], v._tracked[2] = self.tn, self.te, self.td
+        v._tracked_v[0], v._tracked_v[1], v._tracked_v[2] = self.tvn, self.tve, self.tvd
+        v.on_ground = self.on_ground
+
+
 class Multicopter:
     """Integrates the vehicle forward in time towards its Target, within its limits."""
 
@@ -94,59 +117,77 @@ class Multicopter:
         self.target = target
 
     def step(self, dt_s: float) -> None:
-        """Advance by dt_s in SUBSTEP_S pieces."""
+        """Advance by dt_s in SUBSTEP_S pieces.
+
+        The state is copied into Python floats for the sub-steps and back into the arrays
+        once: the same arithmetic as on (3,) arrays, without numpy's per-operation cost
+        (a sub-step took about 40 us in numpy, 1,000-5,000 of them a wall second at 100x).
+        """
+        if dt_s <= 1e-9:
+            return
+        s = _State(self)
         while dt_s > 1e-9:
             h = min(SUBSTEP_S, dt_s)
-            self._substep(h)
+            self._substep(s, h)
             dt_s -= h
+        s.store(self)
 
-    def _substep(self, h: float) -> None:
+    def _substep(self, s: _State, h: float) -> None:
         lim = self.limits
         if not self.motors_on:
             self.yaw_rate_rad_s = 0.0
-            if self.on_ground:
-                self.vel[:] = 0.0
+            if s.on_ground:
+                s.vn = s.ve = s.vd = 0.0
                 return
             # Motors off in the air: free fall until the ground.
-            self.vel[2] += GRAVITY_M_S2 * h
-            self._integrate(h)
+            s.vd += GRAVITY_M_S2 * h
+            self._integrate(s, h)
             return
         target = self.target
         if target is None:
-            desired_v = np.zeros(3)
+            dvn = dve = dvd = 0.0
             desired_yaw = None
         else:
-            goal = np.array([target.north_m, target.east_m, target.down_m]) + self.goal_offset
-            if target.land:
-                goal[2] = 1.0  # below the ground: keep descending until contact
-            self._filter(goal, h)
-            err = self._tracked - self.pos
-            desired_v = np.zeros(3)
-            err_h = float(math.hypot(err[0], err[1]))
+            gn = target.north_m + s.off_n
+            ge = target.east_m + s.off_e
+            gd = 1.0 if target.land else target.down_m + s.off_d
+            # below the ground when landing: keep descending until contact
+            self._filter(s, gn, ge, gd, h)
+            en, ee, ed = s.tn - s.pn, s.te - s.pe, s.td - s.pd
+            dvn = dve = dvd = 0.0
+            err_h = math.hypot(en, ee)
             if err_h > 1e-6:
                 speed = min(lim.max_speed_h_m_s, math.sqrt(2.0 * 0.8 * lim.max_accel_m_s2 * err_h),
                             POSITION_GAIN_1_S * err_h)
-                desired_v[0:2] = err[0:2] / err_h * speed
-            err_v = float(abs(err[2]))
+                dvn = en / err_h * speed
+                dve = ee / err_h * speed
+            err_v = abs(ed)
             vmax_v = LAND_SPEED_M_S if target.land else lim.max_speed_v_m_s
             if err_v > 1e-6:
                 speed = min(vmax_v, math.sqrt(2.0 * 0.8 * lim.max_accel_m_s2 * err_v),
                             POSITION_GAIN_1_S * err_v)
-                desired_v[2] = math.copysign(speed, err[2])
+                dvd = math.copysign(speed, ed)
             if target.land:
-                desired_v[2] = LAND_SPEED_M_S
+                dvd = LAND_SPEED_M_S
             desired_yaw = target.yaw_rad
-        dv = desired_v - self.vel
-        dv_norm = float(np.linalg.norm(dv))
+        dvn -= s.vn
+        dve -= s.ve
+        dvd -= s.vd
+        dv_norm = math.sqrt(dvn * dvn + dve * dve + dvd * dvd)
         max_dv = lim.max_accel_m_s2 * h
         if dv_norm > max_dv:
-            dv *= max_dv / dv_norm
-        self.vel += dv
-        if self.on_ground and self.vel[2] >= 0.0:
-            self.vel[:] = 0.0  # armed on the ground and not climbing: sit still
+            k = max_dv / dv_norm
+            dvn *= k
+            dve *= k
+            dvd *= k
+        s.vn += dvn
+        s.ve += dve
+        s.vd += dvd
+        if s.on_ground and s.vd >= 0.0:
+            s.vn = s.ve = s.vd = 0.0  # armed on the ground and not climbing: sit still
         else:
-            self._integrate(h)
-        if desired_yaw is not None and not self.on_ground:
+            self._integrate(s, h)
+        if desired_yaw is not None and not s.on_ground:
             err_yaw = wrap_pi(desired_yaw - self.yaw_rad)
             rate = max(-lim.max_yaw_rate_rad_s, min(lim.max_yaw_rate_rad_s, YAW_GAIN_1_S * err_yaw))
             if abs(rate * h) > abs(err_yaw):
@@ -156,26 +197,36 @@ class Multicopter:
         else:
             self.yaw_rate_rad_s = 0.0
 
-    def _filter(self, goal: np.ndarray, h: float) -> None:
+    def _filter(self, s: _State, gn: float, ge: float, gd: float, h: float) -> None:
         if self.response is None:
-            self._tracked += min(1.0, h / SETPOINT_LAG_S) * (goal - self._tracked)
+            k = min(1.0, h / SETPOINT_LAG_S)
+            s.tn += k * (gn - s.tn)
+            s.te += k * (ge - s.te)
+            s.td += k * (gd - s.td)
             return
         wn, zeta = self.response
-        accel = wn * wn * (goal - self._tracked) - 2.0 * zeta * wn * self._tracked_v
-        self._tracked_v += accel * h  # semi-implicit Euler: stable for wn * h << 1
-        self._tracked += self._tracked_v * h
+        w2, damp = wn * wn, 2.0 * zeta * wn
+        # semi-implicit Euler: stable for wn * h << 1
+        s.tvn += (w2 * (gn - s.tn) - damp * s.tvn) * h
+        s.tve += (w2 * (ge - s.te) - damp * s.tve) * h
+        s.tvd += (w2 * (gd - s.td) - damp * s.tvd) * h
+        s.tn += s.tvn * h
+        s.te += s.tve * h
+        s.td += s.tvd * h
 
-    def _integrate(self, h: float) -> None:
-        step = self.vel * h
-        self.pos += step
-        self.distance_m += float(np.linalg.norm(step))
-        if self.pos[2] >= 0.0:
-            self.pos[2] = 0.0
-            if self.vel[2] > 0.0:
-                self.vel[:] = 0.0
-            self.on_ground = True
-        elif self.pos[2] < -GROUND_EPS_M:
-            self.on_ground = False
+    def _integrate(self, s: _State, h: float) -> None:
+        sn, se, sd = s.vn * h, s.ve * h, s.vd * h
+        s.pn += sn
+        s.pe += se
+        s.pd += sd
+        self.distance_m += math.sqrt(sn * sn + se * se + sd * sd)
+        if s.pd >= 0.0:
+            s.pd = 0.0
+            if s.vd > 0.0:
+                s.vn = s.ve = s.vd = 0.0
+            s.on_ground = True
+        elif s.pd < -GROUND_EPS_M:
+            s.on_ground = False
 
     def stopping_point(self) -> tuple[float, float, float]:
         """Where the vehicle would come to rest braking at its acceleration limit."""

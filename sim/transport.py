@@ -100,6 +100,7 @@ class UdpTransport:
         self.received = 0
         self.dropped_out = 0
         self.dropped_in = 0
+        self._faulty = faults.active()  # LinkFaults is frozen: decided once, not per datagram
 
     # ----- faults ------------------------------------------------------------------------
     def _in_outage(self, now_s: float) -> bool:
@@ -120,8 +121,8 @@ class UdpTransport:
     # ----- outgoing ----------------------------------------------------------------------
     def write(self, data: bytes) -> None:
         """Called by pymavlink for each packed frame."""
-        now = self.now_s()
-        if self.faults.active():
+        if self._faulty:
+            now = self.now_s()
             if self._lost(now):
                 self.dropped_out += 1
                 return
@@ -131,7 +132,7 @@ class UdpTransport:
                 self._last_out_due = due
                 heapq.heappush(self._out, (due, next(self._order), bytes(data)))
                 return
-        self._send(bytes(data))
+        self._send(data if type(data) is bytes else bytes(data))
 
     def _send(self, data: bytes) -> None:
         for peer in self.peers:
@@ -169,7 +170,7 @@ class UdpTransport:
                     continue
                 break
             self.received += 1
-            if self.faults.active():
+            if self._faulty:
                 if self._lost(now):
                     self.dropped_in += 1
                     continue

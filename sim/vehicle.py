@@ -182,7 +182,13 @@ class Simulator:
                 self.event("frame_rejected", reason=why, peer=f"{addr[0]}:{addr[1]}")
                 continue
             try:
-                msgs = self.parser.parse_buffer(frame) or []
+                if len(frame) == frame[1] + 12 and frame[0] == 0xFD and not frame[2] & 1:
+                    # one whole unsigned MAVLink 2 frame (what every client sends): decode
+                    # it at once; the byte-wise parser took 40 us a setpoint, 2,000 of them
+                    # a wall second at 100x (its CRC and length checks are in decode too)
+                    msgs = [self.parser.decode(bytearray(frame))]
+                else:
+                    msgs = self.parser.parse_buffer(frame) or []
             except M.MAVError:
                 continue
             for msg in msgs:
