@@ -182,7 +182,7 @@ class Simulator:
                 self.event("frame_rejected", reason=why, peer=f"{addr[0]}:{addr[1]}")
                 continue
             try:
-                if len(frame) == frame[1] + 12 and frame[0] == 0xFD and not frame[2] & 1:
+                if len(frame) == frame[1] + 12 and frame[0] == 0xFD and frame[2] == 0:
                     # one whole unsigned MAVLink 2 frame (what every client sends): decode
                     # it at once; the byte-wise parser took 40 us a setpoint, 2,000 of them
                     # a wall second at 100x (its CRC and length checks are in decode too)
