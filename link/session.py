@@ -193,6 +193,7 @@ class Session:
         self.telemetry.estimate.prefer(PREFERRED_SOURCE.get(flavour.name))
         self.link.bind(beat.system_id, frozenset({beat.component_id})
                        | wire.CAMERA_COMPONENT_IDS)
+        bound_wall_s = time.monotonic()
         self.telemetry.autopilot_component = beat.component_id
         self.log.event("connected", system_id=beat.system_id, component_id=beat.component_id,
                        autopilot=flavour.name, peer=self.link.peer)
@@ -204,7 +205,11 @@ class Session:
         if got is None:
             self.log.event("no_vehicle_clock", note="no time_boot_ms received; timing on the "
                                                     "wall clock")
-        self.pause(min(CAMERA_DISCOVERY_S, v.connect_timeout_s))
+        # camera heartbeats (1 Hz) are heard from the bind on: listen CAMERA_DISCOVERY_S of
+        # the vehicle's clock in all, the stream requests and the clock's settling included
+        # (at 100x these alone take 10 vehicle s; the pause came on top of them)
+        heard_s = (time.monotonic() - bound_wall_s) * self.clock.rate
+        self.pause(max(0.0, min(CAMERA_DISCOVERY_S, v.connect_timeout_s) - heard_s))
         self._find_camera(beat)
 
     def _find_vehicle(self) -> wire.Heartbeat:
@@ -229,7 +234,7 @@ class Session:
                             f"no vehicle heartbeat on {self.options.connection} within "
                             f"{v.connect_timeout_s:g} s (is the vehicle on, and the "
                             "connection string right?)")
-            time.sleep(0.02)
+            self.telemetry.wait_change(0.02)  # the vehicle's first heartbeat wakes it
 
     def _find_camera(self, beat: wire.Heartbeat) -> None:
         v = self.vehicle

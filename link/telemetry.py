@@ -66,8 +66,11 @@ UNUSED_STREAMS: tuple[wire.Stream, ...] = (
     wire.Stream.VFR_HUD, wire.Stream.GPS_RAW)
 # A burst of this many events wakes the waiters before its end (see Telemetry._on_event).
 _NOTIFY_BURST = 4
-# Events that often repeat the state unchanged (see Telemetry._on_event).
-_QUIET_EVENTS = (wire.Battery, wire.LandedState, wire.PositionEstimate, wire.Heartbeat)
+# Events that often repeat the state unchanged (see Telemetry._on_event). A gimbal's
+# attitude (10 Hz, out of step with the position's burst) never changes the state: the
+# gimbal handle wakes its own waiters (link/gimbal.py), no session wait looks at it.
+_QUIET_EVENTS = (wire.Battery, wire.LandedState, wire.PositionEstimate, wire.Heartbeat,
+                 wire.GimbalAttitude)
 # Silences longer than this (vehicle s) are remembered for recent_gap_s.
 _GAP_RECORD_S = 0.2
 # The plot's flown track keeps one pose per this many vehicle seconds.
@@ -421,6 +424,12 @@ class Telemetry:
         now = time.monotonic()
         return max((lasted * rate for ended, lasted in gaps
                     if (now - ended) * rate <= within_s), default=0.0)
+
+    def wait_change(self, timeout_wall_s: float) -> None:
+        """Sleep until the state changes (or a message wakes the waiters), at most
+        ``timeout_wall_s`` of wall time: for waits before the vehicle's clock is known."""
+        with self._cond:
+            self._cond.wait(timeout=timeout_wall_s)
 
     def wait_for(self, predicate: Callable[[VehicleState], bool], timeout_s: float,
                  poll: Callable[[], None] | None = None, wall_floor: bool = True
