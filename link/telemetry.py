@@ -67,8 +67,9 @@ UNUSED_STREAMS: tuple[wire.Stream, ...] = (
 # A burst of this many events wakes the waiters before its end (see Telemetry._on_event).
 _NOTIFY_BURST = 4
 # Events that often repeat the state unchanged (see Telemetry._on_event). A gimbal's
-# attitude (10 Hz, out of step with the position's burst) never changes the state: the
-# gimbal handle wakes its own waiters (link/gimbal.py), no session wait looks at it.
+# attitude (10 Hz) never changes the state: the gimbal handle wakes its own waiters
+# (link/gimbal.py), no session wait looks at it. (sim-vehicle sends it in the position's
+# burst, so there it wakes nothing anyway; a real gimbal device streams out of step.)
 _QUIET_EVENTS = (wire.Battery, wire.LandedState, wire.PositionEstimate, wire.Heartbeat,
                  wire.GimbalAttitude)
 # Silences longer than this (vehicle s) are remembered for recent_gap_s.
