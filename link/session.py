@@ -193,7 +193,6 @@ class Session:
         self.telemetry.estimate.prefer(PREFERRED_SOURCE.get(flavour.name))
         self.link.bind(beat.system_id, frozenset({beat.component_id})
                        | wire.CAMERA_COMPONENT_IDS)
-        bound_wall_s = time.monotonic()
         self.telemetry.autopilot_component = beat.component_id
         self.log.event("connected", system_id=beat.system_id, component_id=beat.component_id,
                        autopilot=flavour.name, peer=self.link.peer)
@@ -205,11 +204,7 @@ class Session:
         if got is None:
             self.log.event("no_vehicle_clock", note="no time_boot_ms received; timing on the "
                                                     "wall clock")
-        # camera heartbeats (1 Hz) are heard from the bind on: listen CAMERA_DISCOVERY_S of
-        # the vehicle's clock in all, the stream requests and the clock's settling included
-        # (at 100x these alone take 10 vehicle s; the pause came on top of them)
-        heard_s = (time.monotonic() - bound_wall_s) * self.clock.rate
-        self.pause(max(0.0, min(CAMERA_DISCOVERY_S, v.connect_timeout_s) - heard_s))
+        self.pause(min(CAMERA_DISCOVERY_S, v.connect_timeout_s))
         self._find_camera(beat)
 
     def _find_vehicle(self) -> wire.Heartbeat:
