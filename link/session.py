@@ -229,7 +229,7 @@ class Session:
                             f"no vehicle heartbeat on {self.options.connection} within "
                             f"{v.connect_timeout_s:g} s (is the vehicle on, and the "
                             "connection string right?)")
-            time.sleep(0.02)
+            self.telemetry.wait_change(0.02)  # the vehicle's first heartbeat wakes it
 
     def _find_camera(self, beat: wire.Heartbeat) -> None:
         v = self.vehicle
