@@ -40,12 +40,9 @@ def _run(*cmd: str, timeout_s: float = 90) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def demo_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """plan-mission on the demo config (generating the scene on first use)."""
-    out = tmp_path_factory.mktemp("demo") / "plan"
-    done = _run("planner.cli", "--config", str(DEMO), "--out", str(out))
-    assert done.returncode == 0, done.stderr
-    return out
+def demo_plan(demo_plan_once) -> Path:
+    """plan-mission on the demo config (the session's one run: tests/conftest.py)."""
+    return demo_plan_once.out
 
 
 def test_demo_plan_verifies_and_covers_the_windows(demo_plan: Path):

@@ -1,10 +1,10 @@
 """The demo mission in mission mode on the real ArduPilot Copter SITL (issue 13).
 
-plan-mission plans the demo; the mission file's georef is moved to the SITL's home so
-that the take-off point is where the SITL stands; fly-mission --mode mission uploads it,
-and ArduCopter flies it itself. Where each photograph was taken is read from the SITL's
-own CAMERA_FEEDBACK messages in fly-mission's .tlog. Skips, saying so, without
-../shared/sitl. Instance: ``UAV_SITL_INSTANCE_BASE`` (slot 0).
+plan-mission plans the demo (the session's one plan); the mission file's georef is moved
+to the SITL's home so that the take-off point is where the SITL stands; fly-mission
+--mode mission uploads it, and ArduCopter flies it itself. Where each photograph was
+taken is read from the SITL's own CAMERA_FEEDBACK messages in fly-mission's .tlog.
+Skips, saying so, without ../shared/sitl. Instance: ``UAV_SITL_INSTANCE_BASE`` (slot 0).
 """
 
 from __future__ import annotations
@@ -52,13 +52,12 @@ def _mission_file(tmp_path: Path) -> Path:
     return out
 
 
-def test_the_demo_mission_in_mission_mode_on_real_arducopter(tmp_path: Path) -> None:
+def test_the_demo_mission_in_mission_mode_on_real_arducopter(tmp_path: Path,
+                                                             demo_plan_once) -> None:
     mission = _mission_file(tmp_path)
-    plan = subprocess.run([sys.executable, "-m", "planner.cli", "--config", str(mission),
-                           "--out", str(tmp_path / "plan")], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)
-    assert plan.returncode == 0, plan.stderr
-    path_csv = tmp_path / "plan" / "path.csv"
+    # the session's demo plan: a georef changes only the plan's WGS-84 outputs, never
+    # path.csv (checked byte for byte against a plan with this mission file)
+    path_csv = demo_plan_once.out / "path.csv"
     path = read_path_csv(path_csv)
     log_dir = tmp_path / "log"
     with running_sitl("ardupilot", SLOT) as sitl:

@@ -8,8 +8,10 @@ all for a binary PLY), no MAVLink in the planner. Import *time* is bounded as we
 but only as a ratio to the import of numpy, scipy.spatial, yaml and rich measured in
 the same test, and generously (3x + 0.3 s): on a shared 2-core machine one process can
 be stalled for a second while its sibling is not, so a tight bound would fail on load,
-not on code. The bound catches gross creep (a second of new imports); the module lists
-catch the rest exactly.
+not on code. Load only ever adds time, so a run over the bound is measured again, command
+and baseline, and the fastest of each is compared (seen at load 10: 3.04 s against a
+0.74 s baseline once, both well under the bound on the next try). The bound catches gross
+creep (a second of new imports); the module lists catch the rest exactly.
 """
 
 import os
@@ -17,6 +19,7 @@ import re
 import socket
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -37,16 +40,28 @@ DRAWING = {"matplotlib", "PIL", "fontTools", "kiwisolver", "dash", "plotly", "fl
            "IPython", "ipywidgets"}
 """Plotting and notebook stacks (open3d's top level pulls dash and plotly in)."""
 HEAVY = {"open3d", "cv2", "pandas", "sklearn", "torch", "mavsdk", "grpc"}
+TIME_ATTEMPTS = 3
+"""Runs (command and baseline each) before an import time over the bound fails."""
 
 
-def _run(tmp_path: Path, module: str, *args: str) -> tuple[int, set[str], float]:
-    """(exit code, modules loaded at exit, import seconds) of ``python -m module args``."""
+def _run(tmp_path: Path, module: str, *args: str
+         ) -> tuple[int, set[str], float, Callable[[], float]]:
+    """(exit code, modules loaded at exit, import seconds, again) of ``python -m module
+    args``; ``again()`` runs it once more and returns its import seconds, refusing a run
+    that exits or imports differently (it would time other work)."""
     out = tmp_path / f"modules_{module}_{len(list(tmp_path.iterdir()))}.txt"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     done = subprocess.run([sys.executable, "-X", "importtime", "-c", RUNNER, str(out), module,
                            *args], cwd=REPO, env=env, capture_output=True, text=True,
                           timeout=120)
-    return done.returncode, set(out.read_text().split()), _import_seconds(done.stderr)
+    rc, modules = done.returncode, set(out.read_text().split())
+
+    def again() -> float:
+        rc2, modules2, seconds, _ = _run(tmp_path, module, *args)
+        assert (rc2, _packages(modules2)) == (rc, _packages(modules)), "a rerun differs"
+        return seconds
+
+    return rc, modules, _import_seconds(done.stderr), again
 
 
 def _import_seconds(stderr: str) -> float:
@@ -69,11 +84,15 @@ def _packages(modules: set[str]) -> set[str]:
     return {m.split(".")[0] for m in modules}
 
 
-def _check(modules: set[str], seconds: float, forbidden: set[str],
-           baseline: str = BASELINE) -> None:
+def _check(modules: set[str], seconds: float, again: Callable[[], float],
+           forbidden: set[str], baseline: str = BASELINE) -> None:
     loaded = _packages(modules) & forbidden
     assert not loaded, f"loaded {sorted(loaded)}"
     base = _baseline(baseline)
+    for _ in range(TIME_ATTEMPTS - 1):
+        if seconds <= 3 * base + 0.3:
+            return
+        seconds, base = min(seconds, again()), min(base, _baseline(baseline))
     assert seconds <= 3 * base + 0.3, f"imports took {seconds:.2f} s, baseline {base:.2f} s"
 
 
@@ -89,29 +108,29 @@ def wall_plan(tmp_path_factory):
 
 def test_plan_mission_loads_no_drawing_and_no_open3d(wall_plan, tmp_path):
     folder, config = wall_plan
-    rc, modules, seconds = _run(tmp_path, "planner.cli", "--config", str(config), "--out",
+    rc, modules, seconds, again = _run(tmp_path, "planner.cli", "--config", str(config), "--out",
                                 str(tmp_path / "plan"))
     assert rc == 0 and "planner.pipeline" in modules and "mission.pointfile" in modules
-    _check(modules, seconds, DRAWING | HEAVY | {"pymavlink", "link", "sim", "scenes"})
+    _check(modules, seconds, again, DRAWING | HEAVY | {"pymavlink", "link", "sim", "scenes"})
 
 
 def test_plan_mission_plot_loads_matplotlib_only(wall_plan, tmp_path):
     folder, config = wall_plan
-    rc, modules, seconds = _run(tmp_path, "planner.cli", "--config", str(config), "--out",
+    rc, modules, seconds, again = _run(tmp_path, "planner.cli", "--config", str(config), "--out",
                                 str(tmp_path / "plan"), "--plot")
     assert rc == 0 and (tmp_path / "plan" / "plan.png").is_file()
     assert "matplotlib.pyplot" in modules  # the guard above can fail: here it would
-    _check(modules, seconds, (DRAWING - {"matplotlib", "PIL", "fontTools", "kiwisolver"})
+    _check(modules, seconds, again, (DRAWING - {"matplotlib", "PIL", "fontTools", "kiwisolver"})
            | HEAVY | {"pymavlink", "link", "sim", "scenes"}, BASELINE + ", matplotlib.pyplot")
 
 
 def test_check_mission_box_loads_no_drawing(wall_plan, tmp_path):
     folder, config = wall_plan
-    rc, modules, seconds = _run(tmp_path, "mission.cli", str(folder / "plan" / "path.csv"),
+    rc, modules, seconds, again = _run(tmp_path, "mission.cli", str(folder / "plan" / "path.csv"),
                                 "--config", str(config), "--cloud", str(folder / "wall.ply"),
                                 "--box", "-0.2", "-0.1", "0.9", "8.2", "0.1", "7.1", "0")
     assert rc == 0 and "planner.verify" in modules
-    _check(modules, seconds, DRAWING | HEAVY | {"pymavlink", "link", "sim", "scenes"})
+    _check(modules, seconds, again, DRAWING | HEAVY | {"pymavlink", "link", "sim", "scenes"})
 
 
 def test_fly_mission_loads_no_drawing_and_no_planner(tmp_path):
@@ -120,11 +139,11 @@ def test_fly_mission_loads_no_drawing_and_no_planner(tmp_path):
                         PathRow(1.0, 0.0, 100.0, 0.0, 1.0, True)), "high.csv")
     path = tmp_path / "high.csv"
     path.write_text(format_path_csv(high))
-    rc, modules, seconds = _run(tmp_path, "link.cli", str(path), "--config",
+    rc, modules, seconds, again = _run(tmp_path, "link.cli", str(path), "--config",
                                 str(REPO / "configs" / "vehicle.yaml"), "--log-dir",
                                 str(tmp_path / "log"), "--link", f"udpin:127.0.0.1:{_port()}")
     assert rc == 1 and "link.flight" in modules  # refused before it connects
-    _check(modules, seconds, DRAWING | HEAVY | {"planner", "sim", "scenes"})
+    _check(modules, seconds, again, DRAWING | HEAVY | {"planner", "sim", "scenes"})
 
 
 def _port() -> int:
@@ -135,8 +154,8 @@ def _port() -> int:
 
 
 def test_sim_vehicle_loads_none_of_the_rest(tmp_path):
-    rc, modules, seconds = _run(tmp_path, "sim.cli", "--duration", "0.2", "--link",
+    rc, modules, seconds, again = _run(tmp_path, "sim.cli", "--duration", "0.2", "--link",
                                 f"udpout:127.0.0.1:{_port()}")
     assert rc == 0 and "sim.vehicle" in modules and "pymavlink" in _packages(modules)
-    _check(modules, seconds, DRAWING | HEAVY | {"scipy", "planner", "mission", "link",
+    _check(modules, seconds, again, DRAWING | HEAVY | {"scipy", "planner", "mission", "link",
                                                 "scenes"})

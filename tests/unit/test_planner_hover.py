@@ -4,9 +4,7 @@ plan against it, and the plan with the margin 0 exactly as before."""
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import io
 import json
 import math
 import re
@@ -128,13 +126,10 @@ def test_margin_zero_plans_the_demo_exactly_as_before(tmp_path) -> None:
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory) -> tuple[Path, str]:
-    """The default demo plan, and what plan-mission printed on stderr."""
-    out = tmp_path_factory.mktemp("hover") / "plan"
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        assert main(["--config", str(CONFIGS / "demo.yaml"), "--out", str(out)]) == 0
-    return out, err.getvalue()
+def demo(demo_plan_once) -> tuple[Path, str]:
+    """The default demo plan, and what plan-mission printed on stderr (the session's one
+    run of it: tests/conftest.py)."""
+    return demo_plan_once.out, demo_plan_once.stderr
 
 
 def test_demo_captures_keep_the_hover_error_or_are_named(demo: tuple[Path, str]) -> None:
