@@ -12,12 +12,18 @@ flavour, same vehicle.yaml): the same outcome, the same log shape (milestones in
 the same confirmation messages and image numbering, and the statistics that tell a real
 hover from an ideal one (capture pose error, cross-track error) of the same order of
 magnitude. Skips, saying so, when ../shared/sitl is absent.
+
+A real SITL with a camera boots once per autopilot (``real_runs``): it flies the mission
+first (image numbers from a fresh boot, as the stub's), then answers the camera questions
+(acks, parameters and kinds of confirmation carry no image number). Each SITL without a
+camera boots for its answers alone.
 """
 
 from __future__ import annotations
 
 import statistics
 import subprocess
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,16 +60,27 @@ def _answers(vehicle) -> dict[str, object]:
         probe.m.close()
 
 
-@pytest.mark.parametrize(("autopilot", "camera"), list(STUB_ARGS),
-                         ids=[f"{a}-{'camera' if c else 'no-camera'}" for a, c in STUB_ARGS])
-def test_camera_answers_of_the_stub_are_the_real_ones(autopilot: str, camera: bool):
-    # ArduPilot is asked at boot. PX4 only once armable: early in its boot it answers both
-    # camera commands FAILED and no parameter, and its trigger confirms nothing before its
-    # estimate is ready (both seen on the real SITL).
+def _booted_answers(autopilot: str, camera: bool) -> dict[str, object]:
+    """A fresh real SITL's camera answers; the SITL is stopped and its files removed.
+
+    ArduPilot is asked at boot. PX4 only once armable: early in its boot it answers both
+    camera commands FAILED and no parameter, and its trigger confirms nothing before its
+    estimate is ready (both seen on the real SITL)."""
     ready = autopilot == "px4"
     with running_sitl(autopilot, SLOT[autopilot, camera], camera=camera, ready=ready) as sitl:
-        real = _answers(sitl)
+        answers = _answers(sitl)
     assert sitl.proc.poll() is not None and not sitl.workdir.exists(), "stopped, cleaned"
+    return answers
+
+
+@pytest.mark.parametrize(("autopilot", "camera"), list(STUB_ARGS),
+                         ids=[f"{a}-{'camera' if c else 'no-camera'}" for a, c in STUB_ARGS])
+def test_camera_answers_of_the_stub_are_the_real_ones(autopilot: str, camera: bool,
+                                                      real_runs: Callable[[str], RealRun]):
+    if camera:  # the SITL that flew the mission, asked after it landed
+        real = real_runs(autopilot).answers
+    else:
+        real = _booted_answers(autopilot, camera)
     with running_stub(autopilot, *STUB_ARGS[autopilot, camera]) as stub:
         simulated = _answers(stub)
     assert real == simulated
@@ -71,7 +88,6 @@ def test_camera_answers_of_the_stub_are_the_real_ones(autopilot: str, camera: bo
 
 
 SITL_PATH = Path(__file__).parent / "data" / "sitl_path.csv"
-MISSION_SLOT = {"ardupilot": 4, "px4": 6}  # the camera answers' SITLs are stopped by then
 STUB_SPEEDUP = 20
 SAME_ORDER = 3.0
 """"The same order of magnitude": within this factor either way. The stub is one seeded
@@ -133,14 +149,40 @@ def _fly(log_dir: Path, autopilot: str, *args: str, timeout_s: float) -> Flown:
                  flight_records(log_dir))
 
 
+@dataclass(frozen=True, slots=True)
+class RealRun:
+    """What one real SITL with a camera did: the mission flown, then its camera answers."""
+
+    flown: Flown
+    answers: dict[str, object]
+
+
+@pytest.fixture(scope="module")
+def real_runs(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], RealRun]:
+    """The real SITL's run per autopilot, made on first use (one boot for both uses)."""
+    runs: dict[str, RealRun] = {}
+
+    def run(autopilot: str) -> RealRun:
+        if autopilot not in runs:
+            tmp = tmp_path_factory.mktemp(f"vs-{autopilot}")
+            with running_sitl(autopilot, SLOT[autopilot, True]) as sitl:
+                real = _fly(tmp / "real", autopilot, "--link", sitl.link, timeout_s=240)
+                answers = _answers(sitl)
+            assert sitl.proc.poll() is not None and not sitl.workdir.exists(), \
+                "stopped, cleaned"
+            runs[autopilot] = RealRun(real, answers)
+        return runs[autopilot]
+
+    return run
+
+
 @pytest.fixture(scope="module", params=["ardupilot", "px4"])
-def flown(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-          ) -> tuple[Flown, Flown]:
+def flown(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory,
+          real_runs: Callable[[str], RealRun]) -> tuple[Flown, Flown]:
     """The mission on the real SITL (camera on) and on sim-vehicle at its defaults."""
     autopilot = request.param
-    tmp = tmp_path_factory.mktemp(f"vs-{autopilot}")
-    with running_sitl(autopilot, MISSION_SLOT[autopilot]) as sitl:
-        real = _fly(tmp / "real", autopilot, "--link", sitl.link, timeout_s=240)
+    tmp = tmp_path_factory.mktemp(f"vs-stub-{autopilot}")
+    real = real_runs(autopilot).flown
     stub = _fly(tmp / "stub", autopilot, "--dry-run", "--speedup", str(STUB_SPEEDUP),
                 timeout_s=120)
     print(f"{autopilot}: real {real.stats()}; stub {stub.stats()}")  # -s shows the numbers
