@@ -171,7 +171,7 @@ class CaptureStep:
                              window_s=v.revisit_window_s if revisit else v.capture_window_s,
                              margins=row.margins)
 
-    def _choose_moment(self, target: NedSetpoint, policy: CapturePolicy, view: View
+    def _choose_moment(self, target: NedSetpoint, policy: CapturePolicy, view: View | None
                        ) -> tuple[VehicleState | None, Chooser]:
         """Wait for the best moment of the window (link/capture_policy.py); returns the
         state to trigger at (None: none came within the tolerance)."""
@@ -211,7 +211,9 @@ class CaptureStep:
                 measured_rad=pointing.measured_rad))
             return
         policy = self.policy(row, revisit)
-        view = View(row_pose(row), row.pitch_rad, self.alignment)
+        # offsets in the camera's axes only where there are margins to judge them by
+        view = (None if row.margins is None
+                else View(row_pose(row), row.pitch_rad, self.alignment))
         state, chooser = self._choose_moment(target, policy, view)
         if state is None:
             self.record_missing(k, row_index, window_miss(chooser))
