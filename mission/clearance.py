@@ -3,15 +3,21 @@
 The planner's pose constraint, the plan verification and ``check-mission`` all call
 these, so there is one idea of "clearance" in the code base. Distances are meters to
 the nearest obstacle *point* (no surface model), found with a KD-tree.
+
+scipy.spatial is imported when the first index is built, not with this module: it is
+0.35 s of CPU, and fly-mission (which checks a path without a cloud) never needs it.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,6 +84,8 @@ def clearance_index(points: np.ndarray, region_min_m: np.ndarray | None = None,
         reach_m = math.inf
     if len(points) == 0:  # nothing near: every query is "at least reach"
         points = np.full((1, 3), 1e12)
+    from scipy.spatial import cKDTree  # noqa: PLC0415 (see the module docstring)
+
     tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
     if not math.isfinite(reach_m):
         return ClearanceIndex(tree, reach_m)
@@ -88,7 +96,7 @@ def clearance_index(points: np.ndarray, region_min_m: np.ndarray | None = None,
 def _as_index(tree_or_points: ClearanceIndex | cKDTree | np.ndarray) -> ClearanceIndex:
     if isinstance(tree_or_points, ClearanceIndex):
         return tree_or_points
-    if isinstance(tree_or_points, cKDTree):
+    if hasattr(tree_or_points, "query"):  # a cKDTree (without importing scipy for it)
         return ClearanceIndex(tree_or_points, math.inf)
     return clearance_index(tree_or_points)
 

@@ -143,7 +143,8 @@ def test_fly_mission_loads_no_drawing_and_no_planner(tmp_path):
                                 str(REPO / "configs" / "vehicle.yaml"), "--log-dir",
                                 str(tmp_path / "log"), "--link", f"udpin:127.0.0.1:{_port()}")
     assert rc == 1 and "link.flight" in modules  # refused before it connects
-    _check(modules, seconds, again, DRAWING | HEAVY | {"planner", "sim", "scenes"})
+    # no cloud to check against, so no KD-tree: scipy is 0.35 s of the client's CPU
+    _check(modules, seconds, again, DRAWING | HEAVY | {"planner", "sim", "scenes", "scipy"})
 
 
 def _port() -> int:
