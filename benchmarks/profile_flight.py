@@ -10,6 +10,7 @@ each Python call down, so read the shares, not the absolute seconds.
 
     python benchmarks/profile_flight.py --path out/plan/path.csv --speedup 20
     python benchmarks/profile_flight.py --speedup 1 --sim-arg=--ideal   # the still stub
+    python benchmarks/profile_flight.py --speedup 1 --sim-arg=--ideal --no-profile
 """
 
 from __future__ import annotations
@@ -37,7 +38,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write the merged pstats")
     parser.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
                         help="pass ARG to sim-vehicle, e.g. --sim-arg=--ideal (repeatable)")
+    parser.add_argument("--no-profile", action="store_true",
+                        help="no cProfile: only each thread's own CPU seconds "
+                             "(time.thread_time at its end), not inflated")
     args = parser.parse_args(argv)
+    if args.no_profile:
+        return _thread_times(args)
 
     per_thread: list[tuple[str, cProfile.Profile]] = []
     original_run = threading.Thread.run
@@ -77,6 +83,41 @@ def main(argv: list[str] | None = None) -> int:
     merged.sort_stats("tottime").print_stats(args.top)
     if args.out is not None:
         merged.dump_stats(args.out)
+    return code
+
+
+def _thread_times(args: argparse.Namespace) -> int:
+    """One dry run with each thread's CPU seconds taken as it ends (and the main
+    thread's before and after the flight's imports)."""
+    cpu: dict[str, float] = {}
+    lock = threading.Lock()
+    original_run = threading.Thread.run
+
+    def timed_run(self: threading.Thread) -> None:
+        try:
+            original_run(self)
+        finally:
+            key = self.name.split(" ")[0]
+            with lock:
+                cpu[key] = cpu.get(key, 0.0) + time.thread_time()
+
+    threading.Thread.run = timed_run  # type: ignore[method-assign]
+    start = time.thread_time()
+    with tempfile.TemporaryDirectory() as tmp:
+        from link import cli
+
+        imported = time.thread_time()
+        code = cli.main([str(args.path), "--config", args.config, "--dry-run",
+                         "--speedup", f"{args.speedup:g}", "--log-dir", tmp,
+                         *(f"--sim-arg={arg}" for arg in args.sim_arg)])
+        done = time.thread_time()
+    threading.Thread.run = original_run  # type: ignore[method-assign]
+    cpu["main (imports)"] = imported - start
+    cpu["main (run)"] = done - imported
+    print(f"\nexit {code}; CPU seconds per thread:")
+    for name, seconds in sorted(cpu.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:24s} {seconds:7.3f}")
+    print(f"  {'all':24s} {sum(cpu.values()):7.3f}")
     return code
 
 

@@ -77,6 +77,8 @@ _SEQUENCE_SPAN = 2 ** 22
 _STATUS_WAIT_S = 1.0
 """How long (vehicle s) to wait for CAMERA_CAPTURE_STATUS after asking for it."""
 _STATUS_TRIES = 3
+_NO_CAPTURE = object()
+"""No capture's image count has been asked for ahead of time."""
 _CAMERA_FEEDBACK_MESSAGE_ID = 180.0
 """MAVLINK_MSG_ID_CAMERA_FEEDBACK: ArduPilot resends its last one when asked (4.7 SITL)."""
 
@@ -158,6 +160,7 @@ class CameraClient:
         self._seen_indices: set[tuple[str, int]] = set()
         self._image_count: int | None = None
         self.counts = False  # the camera answers CAMERA_CAPTURE_STATUS (set by discover)
+        self._prefetched: object = _NO_CAPTURE  # the capture whose count was asked ahead
         self.recovered = 0  # confirmations obtained by re-request or by the camera's count
         self._poll: Callable[[], None] | None = None
         link.listen(self._on_event)
@@ -211,6 +214,32 @@ class CameraClient:
                     self.counts = True
                     return self._image_count
         return None
+
+    def prefetch_count(self, key: object) -> None:
+        """Ask for the image count now, for capture ``key`` about to begin, without
+        waiting for the answer: the vehicle hovers before every capture, and the count
+        read at the trigger was a round trip on the critical path (at 100x each wall
+        millisecond is 0.1 s of the vehicle's clock). ``capture(key)`` uses the answer
+        if it came, and reads the count itself if not. Nothing to ask for a camera that
+        cannot count, or when ``key`` continues a capture already begun (its count is
+        the one from before its first trigger)."""
+        if not self.counts or (self._pending is not None and self._pending.key == key):
+            return
+        with self._cond:
+            self._image_count = None  # only an answer from now on counts
+            self._prefetched = key
+        self._commander.send_once(wire.Command.REQUEST_MESSAGE,
+                                  params(float(wire.Stream.CAMERA_CAPTURE_STATUS)),
+                                  component_id=self.component_id)
+
+    def _count_before(self, key: object) -> int | None:
+        """The image count before capture ``key``'s first trigger: the answer asked for
+        ahead of time if it came (``prefetch_count``), else read now."""
+        with self._cond:
+            prefetched, self._prefetched = self._prefetched, _NO_CAPTURE
+            if prefetched == key and self._image_count is not None:
+                return self._image_count
+        return self.discover() if self.counts else None
 
     # ------------------------------------------------------------ one image
 
@@ -297,7 +326,7 @@ class CameraClient:
     def _capture(self, key: object) -> Confirmation | Missing:
         pending = self._pending
         if pending is None or pending.key != key:
-            count = self.discover() if self.counts else None
+            count = self._count_before(key)
             self._sequence += 1
             pending = self._pending = _Pending(key, self._sequence, count_before=count)
         reasons: list[str] = []

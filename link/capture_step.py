@@ -201,6 +201,7 @@ class CaptureStep:
         k = self.capture_rows.index(row_index)
         target = self.alignment.to_ned(row_pose(row))
         s.stream.hold(target)
+        s.camera.prefetch_count(k)  # answered while the vehicle holds
         s.pause(row.hold_s if row.hold_s > 0 else s.vehicle.hold_s)
         pointing = self.settle_gimbal(row)
         if pointing is not None and not pointing.settled:

@@ -96,6 +96,15 @@ class Commander:
         with self._cond:
             self._acks = [a for a in self._acks if a.command != int(command)]
 
+    def send_once(self, command: wire.Command, values: Params, *,
+                  component_id: int = wire.AUTOPILOT_COMPONENT_ID) -> None:
+        """Send ``command`` once and do not wait for its ack: for a request whose answer
+        is a message, asked for ahead of time so that the answer is already there when
+        it is needed (whoever needs it and finds none asks again with ``send``). Its
+        ack is left for ``send`` to forget, as any stale ack."""
+        self._link.send_command(component_id, command, values, 0)
+        self.log.append((self._clock.now_s(), command, "sent"))
+
     def send(self, command: wire.Command, values: Params, *,
              component_id: int = wire.AUTOPILOT_COMPONENT_ID, timeout_s: float | None = None,
              retries: int | None = None, retry_rejected: bool = True,

@@ -15,24 +15,33 @@ from __future__ import annotations
 import collections
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 
 from link import wire
 from link.estimate import EstimateFilter
 from mission.frames import NedSetpoint
 
-# How much of the recent past the clock-rate estimate looks at (wall seconds), and how
-# much it needs before it trusts a rate other than 1.
+# How much of the recent past the clock-rate estimate looks at (wall seconds, and at
+# most _CLOCK_MAX_SAMPLES samples: 0.3 s of wall time at 100x), and how much it needs
+# before it trusts a rate other than 1.
 _CLOCK_WINDOW_S = 3.0
+_CLOCK_MAX_SAMPLES = 600
 _CLOCK_MIN_SPAN_S = 0.3
 # ... or this much of the vehicle's clock in at least _CLOCK_FAST_MIN_SPAN_S of wall time:
 # at 100x, 0.3 s of wall time was 30 s of the vehicle's clock spent waiting before the
-# flight. The rate from 0.1 s of wall time is within 0.2 % (median; 0.9 % p95, 3 % worst
-# of 4,000 windows of a 100x dry run's tlog on a loaded machine; 0.03 s: 0.4 / 2.7 / 9.6
-# %), and is refined from the growing window at every refresh.
+# flight, and 0.1 s still 10 s. The rate is the slope between the least delayed samples
+# of the window's first and last thirds (``least_delay_rate``): over 0.04 s of wall time
+# of a 100x dry run's tlog (load 6, 681 windows) it is within 0.17 % (median; 0.9 % p90),
+# where the slope between the window's first and newest samples was within 1.1 % (7.5 %
+# p90) and needed 0.1 s for 0.4 % (3.3 % p90). It is refined at every refresh.
 _CLOCK_MIN_VEHICLE_SPAN_S = 2.0
-_CLOCK_FAST_MIN_SPAN_S = 0.1
+_CLOCK_FAST_MIN_SPAN_S = 0.04
+_CLOCK_AGREEMENT = 0.02
+"""... and only if the rate of the window's first two thirds agrees within this share: a
+stall that held back the newest samples (they then arrive together) tilts the rate of
+a short window, and the early part shows it (synthetic 100x windows with stalls, 50
+seeds: 17 % worst without this check, tests/unit/test_vehicle_clock.py)."""
 _CLOCK_FIRST_SPAN_S = 0.02  # a rough first rate, refined as samples come
 _MIN_RATE, _MAX_RATE = 0.01, 1000.0  # speed-ups beyond these are a broken clock
 _CLOCK_REFRESH_S = 0.1  # wall s between full passes over the window for the offset
@@ -78,12 +87,49 @@ _GAP_RECORD_S = 0.2
 _TRACK_PERIOD_S = 0.2
 
 
+def least_delay_rate(samples: Sequence[tuple[float, float]], rough_rate: float) -> float:
+    """Vehicle seconds per wall second from (wall s received, vehicle s sent) ``samples``.
+
+    Every sample arrives late by a delay of its own (the sender's loop, the socket, our
+    reader's turn on a core), never early; the least delayed ones lie on the line
+    ``vehicle = rate * wall + offset``. So the rate is the slope between the least
+    delayed sample of the first third and that of the last third of the window, found
+    with ``rough_rate`` and once more with the slope found: a few late samples at
+    either end (a stalled process) no longer tilt it, as they tilted the slope between
+    the first and newest samples.
+
+    >>> least_delay_rate([(0.0, 0.0), (1.0, 10.5), (2.0, 20.0), (3.0, 30.0)], 10.0)
+    10.0
+    """
+    n = len(samples)
+    if n < 2:
+        return rough_rate
+    k = max(1, n // 3)
+    first, last = samples[:k], samples[n - k:]
+    rate = rough_rate
+    for _ in range(2):
+        a = max(first, key=lambda s, r=rate: s[1] - r * s[0])
+        b = max(last, key=lambda s, r=rate: s[1] - r * s[0])
+        if b[0] <= a[0] or b[1] <= a[1]:
+            break
+        rate = (b[1] - a[1]) / (b[0] - a[0])
+    return rate
+
+
+def _agrees(window: list[tuple[float, float]], rate: float) -> bool:
+    """Whether the rate of the first two thirds of ``window`` is within _CLOCK_AGREEMENT
+    of ``rate`` (the whole window's)."""
+    early = least_delay_rate(window[:2 * len(window) // 3], rate)
+    return abs(early / rate - 1.0) <= _CLOCK_AGREEMENT
+
+
 class VehicleClockEstimate:
     """``time_boot_ms`` extrapolated to now; the wall clock until the vehicle speaks."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._samples: collections.deque[tuple[float, float]] = collections.deque()
+        self._samples: collections.deque[tuple[float, float]] = collections.deque(
+            maxlen=_CLOCK_MAX_SAMPLES)
         self._rate = 1.0
         self._offset_s: float | None = None  # vehicle time = rate * wall + offset
         self._wall_zero = time.monotonic()
@@ -116,10 +162,13 @@ class VehicleClockEstimate:
             first_wall, first_boot = self._samples[0]
             span = wall_s - first_wall
             if span >= _CLOCK_FIRST_SPAN_S and time_boot_s > first_boot:
-                self._rate = min(_MAX_RATE, max(_MIN_RATE, (time_boot_s - first_boot) / span))
+                window = list(self._samples)
+                rate = least_delay_rate(window, (time_boot_s - first_boot) / span)
+                self._rate = min(_MAX_RATE, max(_MIN_RATE, rate))
                 self._settled = (self._settled or span >= _CLOCK_MIN_SPAN_S
                                  or (span >= _CLOCK_FAST_MIN_SPAN_S
-                                     and time_boot_s - first_boot >= _CLOCK_MIN_VEHICLE_SPAN_S))
+                                     and time_boot_s - first_boot >= _CLOCK_MIN_VEHICLE_SPAN_S
+                                     and _agrees(window, rate)))
             # the least delayed sample of the window gives the offset
             self._offset_s = max(b - self._rate * w for w, b in self._samples)
 

@@ -132,3 +132,69 @@ def test_resent_trigger_of_a_failed_shot_takes_the_image_and_nothing_more():
     assert result.image_index == 0 and result.sequence == 1001
     assert peer.images == 1, f"the camera took {peer.images} images for one capture"
     assert len(peer.shots) == 2, peer.shots
+
+
+class CountingCamera(RaceCamera):
+    """A camera that answers everything (but the next count request once told to
+    ignore it) and counts the count requests it gets."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(port)
+        self.count_requests = 0
+        self.ignore_next_count = False
+
+    def _command(self, msg) -> None:
+        ack = self._as(CAMERA).command_ack_send
+        if msg.command == M.MAV_CMD_IMAGE_START_CAPTURE:
+            ack(msg.command, M.MAV_RESULT_ACCEPTED)
+            self._shoot(int(msg.param4), ok=True, confirm=True)
+        elif (msg.command == M.MAV_CMD_REQUEST_MESSAGE
+              and int(msg.param1) == M.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS):
+            self.count_requests += 1
+            ack(msg.command, M.MAV_RESULT_ACCEPTED)
+            if self.ignore_next_count:
+                self.ignore_next_count = False
+            else:
+                self._as(CAMERA).camera_capture_status_send(self._ms(), 0, 0, 0.0, 0, 1e4,
+                                                            self.images)
+        else:
+            ack(msg.command, M.MAV_RESULT_UNSUPPORTED)
+
+
+@pytest.mark.parametrize("answered", [True, False])
+def test_the_count_asked_for_ahead_is_used_or_asked_again(answered: bool) -> None:
+    """prefetch_count: the trigger follows without a round trip for the count when its
+    answer came while the vehicle held; when it did not, the capture reads the count
+    itself (never triggers on no count), and the image is confirmed either way."""
+    port = free_udp_port()
+    link = wire.Wire(f"udpin:127.0.0.1:{port}", None)
+    telemetry = Telemetry(link)
+    commander = Commander(link, telemetry.clock, timeout_s=0.5, retries=5)
+    camera = CameraClient(link, commander, telemetry.clock, component_id=CAMERA,
+                          on_autopilot=False, timeout_s=2.0, retries=2, sequence_base=1000)
+    peer = CountingCamera(port)
+    link.start()
+    peer.start()
+    try:
+        deadline = time.monotonic() + 10
+        while telemetry.state().heartbeat_s is None or telemetry.state().time_boot_s is None:
+            assert time.monotonic() < deadline, "the peer was not heard"
+            time.sleep(0.02)
+        link.bind(1, frozenset({1, CAMERA}))
+        assert camera.discover() == 0 and peer.count_requests == 1
+        peer.count_requests = 0
+        first = camera.capture(key=0)  # image 0, counted at the trigger
+        peer.ignore_next_count = not answered
+        camera.prefetch_count(1)
+        time.sleep(0.3)  # the hold
+        requests_before_trigger = peer.count_requests
+        second = camera.capture(key=1)
+    finally:
+        peer.done.set()
+        peer.join(timeout=2)
+        link.close()
+    assert isinstance(first, Confirmation) and isinstance(second, Confirmation)
+    assert (first.image_index, second.image_index) == (0, 1)
+    assert requests_before_trigger == 2  # capture 0's own read, then the one ahead
+    assert peer.count_requests == (2 if answered else 3)
+    assert peer.images == 2
