@@ -18,6 +18,7 @@ from __future__ import annotations
 import enum
 import hashlib
 import math
+import operator
 import os
 import select
 import socket
@@ -466,8 +467,87 @@ def decode_param(wire_value: float, param_type: int, bytewise: bool) -> float:
     return float(struct.unpack("<i", raw)[0])
 
 
+def _heartbeat_events(system_id: int, comp: int, type_: int, autopilot: int, base_mode: int,
+                      custom_mode: int) -> list[Event]:
+    is_camera = (type_ == _mav.MAV_TYPE_CAMERA or comp in CAMERA_COMPONENT_IDS)
+    is_vehicle = (not is_camera and autopilot != _mav.MAV_AUTOPILOT_INVALID
+                  and type_ not in (_mav.MAV_TYPE_GCS, _mav.MAV_TYPE_GIMBAL,
+                                    _mav.MAV_TYPE_ADSB, _mav.MAV_TYPE_ONBOARD_CONTROLLER)
+                  and comp != _mav.MAV_COMP_ID_GIMBAL)
+    return [Heartbeat(system_id=system_id, component_id=comp,
+                      autopilot=_autopilot(autopilot), is_vehicle=is_vehicle,
+                      is_camera=is_camera, custom_mode=int(custom_mode),
+                      armed=bool(base_mode & _mav.MAV_MODE_FLAG_SAFETY_ARMED))]
+
+
+def _local_position_events(_system_id: int, _comp: int, time_boot_ms: int, x: float,
+                           y: float, z: float, vx: float, vy: float,
+                           vz: float) -> list[Event]:
+    return [LocalPosition(time_boot_ms / 1000.0, x, y, z, vx, vy, vz)]
+
+
+def _attitude_events(_system_id: int, _comp: int, time_boot_ms: int, roll: float,
+                     pitch: float, yaw: float) -> list[Event]:
+    return [Attitude(time_boot_ms / 1000.0, roll, pitch, yaw)]
+
+
+def _landed_events(_system_id: int, _comp: int, landed_state: int) -> list[Event]:
+    try:
+        return [LandedState(Landed(landed_state))]
+    except ValueError:
+        return [LandedState(Landed.UNDEFINED)]
+
+
+def _sys_status_events(_system_id: int, _comp: int, battery_remaining: int,
+                       voltage_battery: int, sensors_present: int,
+                       sensors_health: int) -> list[Event]:
+    percent = None if battery_remaining < 0 else float(battery_remaining)
+    voltage = None if voltage_battery == 0xFFFF else voltage_battery / 1000.0
+    out: list[Event] = [Battery(percent, voltage)]
+    if sensors_present & _SENSOR_GPS:
+        out.append(PositionEstimate(bool(sensors_health & _SENSOR_GPS), "sys_status"))
+    return out
+
+
+def _battery_status_events(_system_id: int, _comp: int,
+                           battery_remaining: int) -> list[Event]:
+    return [Battery(None if battery_remaining < 0 else float(battery_remaining), None)]
+
+
+def _estimator_events(_system_id: int, _comp: int, flags: int,
+                      pos_horiz_accuracy: float) -> list[Event]:
+    ok = ((flags & _ESTIMATOR_POS_OK) == _ESTIMATOR_POS_OK
+          or (flags & _ESTIMATOR_REL_OK) == _ESTIMATOR_REL_OK)
+    accuracy = float(pos_horiz_accuracy)
+    return [PositionEstimate(ok, "estimator_status",
+                             accuracy if math.isfinite(accuracy) and accuracy > 0 else None)]
+
+
+def _ekf_events(_system_id: int, _comp: int, flags: int) -> list[Event]:
+    ok = ((flags & _EKF_POS_OK) == _EKF_POS_OK or (flags & _EKF_REL_OK) == _EKF_REL_OK)
+    return [PositionEstimate(ok, "ekf_status_report")]
+
+
+def _command_ack_events(_system_id: int, comp: int, command: int, result: int,
+                        progress: int | None, result_param2: int | None) -> list[Event]:
+    return [CommandAck(component_id=comp, command=int(command), result=Result.of(int(result)),
+                       progress=int(progress or 0), result_param2=int(result_param2 or 0))]
+
+
+def _mission_current_events(_system_id: int, _comp: int, seq: int,
+                            total: int | None) -> list[Event]:
+    return [MissionCurrent(int(seq), int(total or 0))]
+
+
+def _no_events(_system_id: int, _comp: int, *_fields: object) -> list[Event]:
+    return []
+
+
 def _decode(msg) -> list[Event]:
-    """Turn one pymavlink message into the values link/ understands (maybe none)."""
+    """Turn one pymavlink message into the values link/ understands (maybe none).
+
+    The hot kinds are built by the ``_*_events`` functions, which the reader's fast
+    path (``_FastKind``) calls with the same fields straight from the frame."""
     kind = msg.get_type()
     comp = msg.get_srcComponent()
     if kind in _GIMBAL_MESSAGES:
@@ -475,57 +555,32 @@ def _decode(msg) -> list[Event]:
     out: list[Event] = []
     boot_ms = getattr(msg, "time_boot_ms", None)
     if kind == "HEARTBEAT":
-        is_camera = (msg.type == _mav.MAV_TYPE_CAMERA or comp in CAMERA_COMPONENT_IDS)
-        is_vehicle = (not is_camera and msg.autopilot != _mav.MAV_AUTOPILOT_INVALID
-                      and msg.type not in (_mav.MAV_TYPE_GCS, _mav.MAV_TYPE_GIMBAL,
-                                           _mav.MAV_TYPE_ADSB,
-                                           _mav.MAV_TYPE_ONBOARD_CONTROLLER)
-                      and comp != _mav.MAV_COMP_ID_GIMBAL)
-        out.append(Heartbeat(system_id=msg.get_srcSystem(), component_id=comp,
-                             autopilot=_autopilot(msg.autopilot), is_vehicle=is_vehicle,
-                             is_camera=is_camera, custom_mode=int(msg.custom_mode),
-                             armed=bool(msg.base_mode & _mav.MAV_MODE_FLAG_SAFETY_ARMED)))
+        out = _heartbeat_events(msg.get_srcSystem(), comp, msg.type, msg.autopilot,
+                                msg.base_mode, msg.custom_mode)
     elif kind == "LOCAL_POSITION_NED":
-        out.append(LocalPosition(msg.time_boot_ms / 1000.0, msg.x, msg.y, msg.z,
-                                 msg.vx, msg.vy, msg.vz))
+        out = _local_position_events(0, comp, msg.time_boot_ms, msg.x, msg.y, msg.z,
+                                     msg.vx, msg.vy, msg.vz)
     elif kind == "ATTITUDE":
-        out.append(Attitude(msg.time_boot_ms / 1000.0, msg.roll, msg.pitch, msg.yaw))
+        out = _attitude_events(0, comp, msg.time_boot_ms, msg.roll, msg.pitch, msg.yaw)
     elif kind == "EXTENDED_SYS_STATE":
-        try:
-            out.append(LandedState(Landed(msg.landed_state)))
-        except ValueError:
-            out.append(LandedState(Landed.UNDEFINED))
+        out = _landed_events(0, comp, msg.landed_state)
     elif kind == "SYS_STATUS":
-        percent = None if msg.battery_remaining < 0 else float(msg.battery_remaining)
-        voltage = None if msg.voltage_battery == 0xFFFF else msg.voltage_battery / 1000.0
-        out.append(Battery(percent, voltage))
-        if msg.onboard_control_sensors_present & _SENSOR_GPS:
-            healthy = bool(msg.onboard_control_sensors_health & _SENSOR_GPS)
-            out.append(PositionEstimate(healthy, "sys_status"))
+        out = _sys_status_events(0, comp, msg.battery_remaining, msg.voltage_battery,
+                                 msg.onboard_control_sensors_present,
+                                 msg.onboard_control_sensors_health)
     elif kind == "BATTERY_STATUS":
-        percent = None if msg.battery_remaining < 0 else float(msg.battery_remaining)
-        out.append(Battery(percent, None))
+        out = _battery_status_events(0, comp, msg.battery_remaining)
     elif kind == "ESTIMATOR_STATUS":
-        flags = msg.flags
-        ok = ((flags & _ESTIMATOR_POS_OK) == _ESTIMATOR_POS_OK
-              or (flags & _ESTIMATOR_REL_OK) == _ESTIMATOR_REL_OK)
-        accuracy = float(msg.pos_horiz_accuracy)
-        out.append(PositionEstimate(ok, "estimator_status",
-                                    accuracy if math.isfinite(accuracy) and accuracy > 0
-                                    else None))
+        out = _estimator_events(0, comp, msg.flags, msg.pos_horiz_accuracy)
     elif kind == "EKF_STATUS_REPORT":
-        flags = msg.flags
-        ok = ((flags & _EKF_POS_OK) == _EKF_POS_OK or (flags & _EKF_REL_OK) == _EKF_REL_OK)
-        out.append(PositionEstimate(ok, "ekf_status_report"))
+        out = _ekf_events(0, comp, msg.flags)
     elif kind == "STATUSTEXT":
         text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(
             "utf-8", "replace")
         out.append(StatusText(int(msg.severity), text.rstrip("\x00").strip()))
     elif kind == "COMMAND_ACK":
-        out.append(CommandAck(component_id=comp, command=int(msg.command),
-                              result=Result.of(int(msg.result)),
-                              progress=int(getattr(msg, "progress", 0) or 0),
-                              result_param2=int(getattr(msg, "result_param2", 0) or 0)))
+        out = _command_ack_events(0, comp, msg.command, msg.result,
+                                  getattr(msg, "progress", 0), getattr(msg, "result_param2", 0))
     elif kind == "CAMERA_IMAGE_CAPTURED":
         out.append(ImageCaptured(component_id=comp, index=int(msg.image_index),
                                  ok=msg.capture_result == 1,
@@ -553,7 +608,7 @@ def _decode(msg) -> list[Event]:
                                  (msg.param1, msg.param2, msg.param3, msg.param4, x, y,
                                   msg.z), bool(msg.autocontinue)))
     elif kind == "MISSION_CURRENT":
-        out.append(MissionCurrent(int(msg.seq), int(getattr(msg, "total", 0) or 0)))
+        out = _mission_current_events(0, comp, msg.seq, getattr(msg, "total", 0))
     elif kind == "MISSION_ITEM_REACHED":
         out.append(MissionItemReached(int(msg.seq)))
     elif kind == "CAMERA_FEEDBACK":
@@ -596,10 +651,15 @@ def _decode_gimbal(msg, kind: str, comp: int) -> list[Event]:
         if not (math.isfinite(lo) and math.isfinite(hi)):
             return []
         return [GimbalInfo(comp, int(msg.gimbal_device_id), lo, hi)]
-    pitch = quaternion_pitch_rad(*(float(v) for v in msg.q))
+    return _gimbal_attitude_events(0, comp, *msg.q, getattr(msg, "gimbal_device_id", 0))
+
+
+def _gimbal_attitude_events(_system_id: int, comp: int, w: float, x: float, y: float,
+                            z: float, gimbal_device_id: int | None) -> list[Event]:
+    pitch = quaternion_pitch_rad(float(w), float(x), float(y), float(z))
     if not math.isfinite(pitch):
         return []  # NaN quaternion: the device does not know its attitude
-    return [GimbalAttitude(comp, int(getattr(msg, "gimbal_device_id", 0) or 0), pitch)]
+    return [GimbalAttitude(comp, int(gimbal_device_id or 0), pitch)]
 
 
 def gimbal_pitchyaw_params(pitch_rad: float, *, nan_unused: bool
@@ -635,6 +695,146 @@ _MASK_POS_VEL_YAW = _MASK_POS_VEL_ACC_YAW | _ACCEL_IGNORE  # = 2496
 _MASK_POS_YAW = (_MASK_POS_VEL_YAW | _mav.POSITION_TARGET_TYPEMASK_VX_IGNORE
                  | _mav.POSITION_TARGET_TYPEMASK_VY_IGNORE
                  | _mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE)  # = 2552
+
+
+
+# ------------------------------------------------------------------ fast paths (s-wire)
+#
+# Most of what the client hears is a handful of fixed-layout telemetry messages, one
+# unsigned MAVLink 2 frame per datagram, and most of what it sends is the setpoint
+# stream. pymavlink spends ~100 us per message building a message object (header
+# object, field reordering, string scan) that the client reads six fields of; these
+# paths pack and unpack those frames with the dialect's own structs and crc_extras and
+# give the same events, tlog bytes and counters. Anything else (signing, other
+# messages, MAVLink 1, fragments) takes pymavlink's path.
+
+_crc16 = _mav.mcrf4xx
+"""fastcrc's CRC-16/MCRF4XX (the x25crc pymavlink uses), or None without fastcrc."""
+
+
+def _frame_crc(checked: bytes, crc_extra_byte: bytes) -> int:
+    """The X.25 checksum of ``checked`` (a frame from its length byte to the end of the
+    payload), then the message's crc_extra: what ``x25crc`` gives in pymavlink's pack
+    and decode."""
+    if _crc16 is not None:
+        return _crc16(checked + crc_extra_byte)
+    return _mav.x25crc(bytearray(checked) + crc_extra_byte).crc
+
+
+@dataclass(frozen=True, slots=True)
+class _FastKind:
+    """How the reader's fast path decodes one message id (see ``_fast_kind``)."""
+
+    msgid: int
+    crc_extra: bytes  # one byte
+    size: int  # the full payload, extension fields included
+    pad: bytes  # ``size`` zeros: a trimmed payload + pad unpacks as pymavlink's
+    unpack_from: Callable[[bytes, int], tuple]
+    pick: Callable[[tuple], tuple]  # the unpacked values ``build`` takes, in its order
+    build: Callable[..., list[Event]]  # (system_id, component_id, *picked) -> events
+    clock_slot: int | None  # time_boot_ms's index when it is a ClockSample (see _decode)
+
+
+def _fast_kind(msg_class, build: Callable[..., list[Event]],
+               fields: tuple[str, ...]) -> _FastKind:
+    """The fast decoder of ``msg_class`` (a pymavlink dialect class): its struct, size
+    and crc_extra as the dialect has them, and where each of ``fields`` (an array
+    field: all its elements) sits in the unpacked tuple (the wire order,
+    ``ordered_fieldnames``, arrays flattened as ``lengths`` says)."""
+    slots: dict[str, list[int]] = {}
+    at = 0
+    for name, count in zip(msg_class.ordered_fieldnames, msg_class.lengths, strict=True):
+        slots[name] = list(range(at, at + count))
+        at += count
+    unpacker = msg_class.unpacker
+    if len(unpacker.unpack(bytes(unpacker.size))) != at:
+        raise RuntimeError(f"{msg_class.msgname}: pymavlink's struct does not match its fields")
+    picked = [i for name in fields for i in slots[name]]
+    if not picked:
+        pick: Callable[[tuple], tuple] = lambda values: ()  # noqa: E731
+    elif len(picked) == 1:
+        only = picked[0]
+        pick = lambda values: (values[only],)  # noqa: E731
+    else:
+        pick = operator.itemgetter(*picked)
+    clock = ("time_boot_ms" in slots and msg_class.msgname not in _NOT_CLOCK_SAMPLES
+             and msg_class.msgname not in _GIMBAL_MESSAGES)
+    return _FastKind(msgid=msg_class.id, crc_extra=bytes([msg_class.crc_extra]),
+                     size=unpacker.size, pad=bytes(unpacker.size),
+                     unpack_from=unpacker.unpack_from, pick=pick, build=build,
+                     clock_slot=slots["time_boot_ms"][0] if clock else None)
+
+
+_FAST_KINDS: dict[int, _FastKind] = {} if _mav.MAVLINK_IGNORE_CRC else {
+    kind.msgid: kind for kind in (
+        _fast_kind(_mav.MAVLink_heartbeat_message, _heartbeat_events,
+                   ("type", "autopilot", "base_mode", "custom_mode")),
+        _fast_kind(_mav.MAVLink_local_position_ned_message, _local_position_events,
+                   ("time_boot_ms", "x", "y", "z", "vx", "vy", "vz")),
+        _fast_kind(_mav.MAVLink_attitude_message, _attitude_events,
+                   ("time_boot_ms", "roll", "pitch", "yaw")),
+        _fast_kind(_mav.MAVLink_extended_sys_state_message, _landed_events,
+                   ("landed_state",)),
+        _fast_kind(_mav.MAVLink_sys_status_message, _sys_status_events,
+                   ("battery_remaining", "voltage_battery", "onboard_control_sensors_present",
+                    "onboard_control_sensors_health")),
+        _fast_kind(_mav.MAVLink_battery_status_message, _battery_status_events,
+                   ("battery_remaining",)),
+        _fast_kind(_mav.MAVLink_estimator_status_message, _estimator_events,
+                   ("flags", "pos_horiz_accuracy")),
+        _fast_kind(_mav.MAVLink_ekf_status_report_message, _ekf_events, ("flags",)),
+        _fast_kind(_mav.MAVLink_command_ack_message, _command_ack_events,
+                   ("command", "result", "progress", "result_param2")),
+        _fast_kind(_mav.MAVLink_mission_current_message, _mission_current_events,
+                   ("seq", "total")),
+        _fast_kind(_mav.MAVLink_gimbal_device_attitude_status_message,
+                   _gimbal_attitude_events, ("q", "gimbal_device_id")),
+        # no values of their own; GIMBAL_MANAGER_STATUS is a clock sample
+        _fast_kind(_mav.MAVLink_gimbal_manager_status_message, _no_events, ()),
+        _fast_kind(_mav.MAVLink_home_position_message, _no_events, ()),
+    )}
+"""The reader's fast path, by message id: what PX4 streams (9,000 messages in a 200 s
+flight), COMMAND_ACK, and two PX4 sends that the client only logs."""
+
+
+def _fast_decode(kind: _FastKind, data: bytes) -> tuple | None:
+    """``data``'s fields (one whole unsigned frame of ``kind``) unpacked in wire order,
+    or None when its CRC is wrong. A trimmed payload is zero-extended and a longer one
+    cut to the message's size, as ``MAVLink.decode`` does."""
+    if _frame_crc(data[1:-2], kind.crc_extra) != data[-2] | data[-1] << 8:
+        return None
+    return kind.unpack_from(data[10:-2] + kind.pad, 0)
+
+
+
+@dataclass(frozen=True, slots=True)
+class _FastSend:
+    """How ``Wire._send_payload`` packs one message id without pymavlink's objects."""
+
+    msgid: int
+    crc_extra: bytes  # one byte
+    pack: Callable[..., bytes]  # the dialect's struct, fields in wire order
+    wire_order: Callable[[tuple], tuple]  # encode()'s argument order -> wire order
+
+
+def _fast_send(msg_class) -> _FastSend:
+    """``msg_class``'s (a pymavlink dialect class) packer: its struct and crc_extra, and
+    its fields reordered from ``fieldnames`` (its encode()'s arguments) to
+    ``ordered_fieldnames`` (the payload). Fixed-length fields only."""
+    if any(msg_class.array_lengths):
+        raise RuntimeError(f"{msg_class.msgname}: arrays are not packed here")
+    names = list(msg_class.fieldnames)
+    return _FastSend(msgid=msg_class.id, crc_extra=bytes([msg_class.crc_extra]),
+                     pack=msg_class.unpacker.pack,
+                     wire_order=operator.itemgetter(
+                         *(names.index(name) for name in msg_class.ordered_fieldnames)))
+
+
+_SETPOINT: _FastSend | None = (_fast_send(_mav.MAVLink_set_position_target_local_ned_message)
+                               if float(_mav.WIRE_PROTOCOL_VERSION) == 2.0 else None)
+"""The setpoint stream's packer (None: MAVLink 1 pinned, pymavlink packs)."""
+_V2_HEADER = struct.Struct("<BBBBBBBHB")  # MAVLink_header.pack: magic .. msgid high byte
+_CRC = struct.Struct("<H")
 
 
 class Wire:
@@ -817,20 +1017,31 @@ class Wire:
         """
         conn = self._conn
         mav = conn.mav
+        signing = mav.signing
+        fast_kinds = _FAST_KINDS
         watched = [conn.port, self._wake_r]
         while not self._closed.is_set():
+            fast = None
             try:
                 # one datagram (or the rest of the last) parsed; mavudp.recv_msg less its
                 # post_message bookkeeping, of which the client needs only the link id
                 data = self._recv_datagram()
                 if (len(data) == _whole_frame_len(data) and mav.callback is None
                         and mav.buf_len() == 0):
-                    msg = _decode_whole_frame(mav, data)
+                    if signing.secret_key is None:
+                        fast = fast_kinds.get(data[7] | data[8] << 8 | data[9] << 16)
+                    if fast is None:
+                        msg = _decode_whole_frame(mav, data)
+                    else:
+                        values = _decode_fast_frame(mav, fast, data)
                 else:
                     msg = mav.parse_char(data)
             except (OSError, ValueError, struct.error, IndexError, TypeError, KeyError,
                     _mav.MAVError):
                 self.stats.bad_data += 1
+                continue
+            if fast is not None:
+                self._handle_fast(fast, data, values)
                 continue
             if msg is not None:
                 if msg.get_signed():
@@ -861,20 +1072,47 @@ class Wire:
         if msg.get_type() == "BAD_DATA":
             self.stats.bad_data += 1
             return
-        self.stats.received += 1
-        self._write_tlog(msg.get_msgbuf())
-        if self._udp and self._peer is None and self._last_addr is not None:
-            self._addr_of_system.setdefault(msg.get_srcSystem(), self._last_addr)
-        if self._bound is not None:
-            system_id, comps = self._bound
-            if msg.get_srcSystem() != system_id or msg.get_srcComponent() not in comps:
-                self.stats.foreign += 1
-                return
+        if not self._admit(msg.get_msgbuf(), msg.get_srcSystem(), msg.get_srcComponent()):
+            return
         try:
             events = _decode(msg)
         except (AttributeError, ValueError, TypeError, UnicodeDecodeError):
             self.stats.bad_data += 1
             return
+        self._dispatch(events)
+
+    def _handle_fast(self, kind: _FastKind, data: bytes, values: tuple | None) -> None:
+        """``_handle`` for a frame the fast path unpacked (``values``; None: bad CRC)."""
+        if values is None:
+            self.stats.bad_data += 1
+            return
+        system_id, comp = data[5], data[6]
+        if not self._admit(data, system_id, comp):
+            return
+        try:
+            events = kind.build(system_id, comp, *kind.pick(values))
+        except (AttributeError, ValueError, TypeError, UnicodeDecodeError):
+            self.stats.bad_data += 1
+            return
+        if kind.clock_slot is not None:
+            events.append(ClockSample(values[kind.clock_slot] / 1000.0))
+        self._dispatch(events)
+
+    def _admit(self, frame: bytes, system_id: int, comp: int) -> bool:
+        """Count and log a good frame, learn its sender's address, and say whether it
+        is from whom we listen to (else it is counted foreign)."""
+        self.stats.received += 1
+        self._write_tlog(frame)
+        if self._udp and self._peer is None and self._last_addr is not None:
+            self._addr_of_system.setdefault(system_id, self._last_addr)
+        if self._bound is not None:
+            bound_system, comps = self._bound
+            if system_id != bound_system or comp not in comps:
+                self.stats.foreign += 1
+                return False
+        return True
+
+    def _dispatch(self, events: list[Event]) -> None:
         for event in events:
             for callback in self._listeners:
                 callback(event)
@@ -932,9 +1170,37 @@ class Wire:
             if accel_m_s2 is not None:
                 mask, acc = _MASK_POS_VEL_ACC_YAW, accel_m_s2
         boot_ms = int(max(0.0, time_boot_s) * 1000) & 0xFFFFFFFF
-        self._send(self._conn.mav.set_position_target_local_ned_encode(
-            boot_ms, target, AUTOPILOT_COMPONENT_ID, _mav.MAV_FRAME_LOCAL_NED, mask,
-            north_m, east_m, down_m, *vel, *acc, yaw_rad, 0.0))
+        fields = (boot_ms, target, AUTOPILOT_COMPONENT_ID, _mav.MAV_FRAME_LOCAL_NED, mask,
+                  north_m, east_m, down_m, *vel, *acc, yaw_rad, 0.0)
+        mav = self._conn.mav
+        if _SETPOINT is None or mav.signing.sign_outgoing or mav.send_callback is not None:
+            self._send(mav.set_position_target_local_ned_encode(*fields))
+            return
+        self._send_payload(_SETPOINT, _SETPOINT.pack(*_SETPOINT.wire_order(fields)))
+
+    def _send_payload(self, kind: _FastSend, payload: bytes) -> None:
+        """``_send`` of a message packed here: the frame ``mav.send`` would write for
+        ``payload`` (trailing zeros trimmed, our ids, the next sequence number, CRC), to
+        the same file, with the same counters and tlog record. Unsigned links only."""
+        trimmed = payload.rstrip(b"\x00") or payload[:1]  # pymavlink keeps one byte
+        with self._send_lock:
+            if self._closed.is_set():
+                return
+            mav = self._conn.mav
+            seq = mav.seq
+            body = _V2_HEADER.pack(_mav.PROTOCOL_MARKER_V2, len(trimmed), 0, 0, seq,
+                                   mav.srcSystem, mav.srcComponent, kind.msgid & 0xFFFF,
+                                   kind.msgid >> 16) + trimmed
+            buf = body + _CRC.pack(_frame_crc(body[1:], kind.crc_extra))
+            try:
+                mav.file.write(buf)
+            except OSError:
+                return  # as _send: no sequence number used, nothing counted
+            mav.seq = (seq + 1) % 256
+            mav.total_packets_sent += 1
+            mav.total_bytes_sent += len(buf)
+            self.stats.sent += 1
+            self._write_tlog(buf)
 
     def send_param_set(self, component_id: int, name: str, value: float,
                        integer: bool) -> None:
@@ -1034,3 +1300,15 @@ def _decode_whole_frame(mav, data: bytes):
         return _mav.MAVLink_bad_data(bytearray(data), reason.message)
     mav.total_packets_received += 1
     return msg
+
+
+def _decode_fast_frame(mav, kind: _FastKind, data: bytes) -> tuple | None:
+    """``_decode_whole_frame`` for a frame of a fast-path ``kind``: the same counters
+    on ``mav``, the fields unpacked (None: a bad CRC, which that returns as BAD_DATA)."""
+    mav.total_bytes_received += len(data)
+    values = _fast_decode(kind, data)
+    if values is None:
+        mav.total_receive_errors += 1
+    else:
+        mav.total_packets_received += 1
+    return values
