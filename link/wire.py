@@ -1125,8 +1125,7 @@ class Wire:
             if self._tlog is None:
                 return
             usec = int(time.time() * 1.0e6) & ~3
-            self._tlog.write(_TLOG_STAMP.pack(usec))
-            self._tlog.write(buf)
+            self._tlog.write(_TLOG_STAMP.pack(usec) + buf)  # one call: the reader's hot path
 
     def _maybe_flush_tlog(self) -> None:
         now = time.monotonic()
