@@ -467,6 +467,11 @@ def decode_param(wire_value: float, param_type: int, bytewise: bool) -> float:
     return float(struct.unpack("<i", raw)[0])
 
 
+# One function per hot message kind, its fields in (as ints and floats), its events out:
+# ``_decode`` calls them with a pymavlink message's attributes and the reader's fast path
+# (``_FAST_KINDS``) with the fields it unpacked, so the two paths cannot drift apart.
+
+
 def _heartbeat_events(system_id: int, comp: int, type_: int, autopilot: int, base_mode: int,
                       custom_mode: int) -> list[Event]:
     is_camera = (type_ == _mav.MAV_TYPE_CAMERA or comp in CAMERA_COMPONENT_IDS)
@@ -697,16 +702,17 @@ _MASK_POS_YAW = (_MASK_POS_VEL_YAW | _mav.POSITION_TARGET_TYPEMASK_VX_IGNORE
                  | _mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE)  # = 2552
 
 
-
-# ------------------------------------------------------------------ fast paths (s-wire)
+# ------------------------------------------------------------------ fast paths
 #
 # Most of what the client hears is a handful of fixed-layout telemetry messages, one
 # unsigned MAVLink 2 frame per datagram, and most of what it sends is the setpoint
-# stream. pymavlink spends ~100 us per message building a message object (header
-# object, field reordering, string scan) that the client reads six fields of; these
-# paths pack and unpack those frames with the dialect's own structs and crc_extras and
-# give the same events, tlog bytes and counters. Anything else (signing, other
-# messages, MAVLink 1, fragments) takes pymavlink's path.
+# stream. pymavlink builds a message object per frame (header object, field reordering,
+# string scan) of which the client reads a few fields: the reader's 12 us per hot
+# message on that path are 4.5 us on this one (benchmarks/bench_wire.py, with the
+# events and the tlog record both make). These paths pack and unpack those frames
+# with the dialect's own structs and crc_extras and give the same events, tlog bytes
+# and counters. Anything else (signing, other messages, MAVLink 1, fragments) takes
+# pymavlink's path.
 
 _crc16 = _mav.mcrf4xx
 """fastcrc's CRC-16/MCRF4XX (the x25crc pymavlink uses), or None without fastcrc."""
@@ -804,7 +810,6 @@ def _fast_decode(kind: _FastKind, data: bytes) -> tuple | None:
     if _frame_crc(data[1:-2], kind.crc_extra) != data[-2] | data[-1] << 8:
         return None
     return kind.unpack_from(data[10:-2] + kind.pad, 0)
-
 
 
 @dataclass(frozen=True, slots=True)
