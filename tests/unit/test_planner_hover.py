@@ -23,6 +23,7 @@ from planner.pipeline import hover_margin_m
 from planner.plane import Plane
 from planner.poses import SQUARE, CandidateLattice, _candidates, _Targets
 from planner.report import _tolerance_text
+from tests.numbers import assert_same_numbers
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -121,10 +122,12 @@ def test_margin_zero_plans_the_demo_exactly_as_before(tmp_path) -> None:
     assert seven == (DATA / "demo_998de49_path.csv").read_text()
     want = json.loads((DATA / "demo_998de49_plan.json").read_text())
     got = json.loads((out / "plan.json").read_text())
-    assert [{k: p[k] for k in want["poses"][0]} for p in got["poses"]] == want["poses"]
-    assert got["fixes"] == want["fixes"] and got["rejected"] == want["rejected"]
+    assert_same_numbers([{k: p[k] for k in want["poses"][0]} for p in got["poses"]],
+                        want["poses"], "poses")
+    assert_same_numbers(got["fixes"], want["fixes"], "fixes")
+    assert_same_numbers(got["rejected"], want["rejected"], "rejected")
     assert got["tour"]["order"] == want["tour_order"]
-    assert got["path"]["length_m"] == want["path_length_m"]
+    assert_same_numbers(got["path"]["length_m"], want["path_length_m"], "path length")
     assert got["hover"]["margin_m"] == 0.0 and got["hover"]["below"] == []
 
 

@@ -18,6 +18,7 @@ from planner import constraints as C
 from planner.cli import main
 from planner.plane import Plane
 from planner.verify import footprint_corners, image_footprints
+from tests.numbers import assert_same_numbers
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -55,9 +56,10 @@ def test_level_camera_plans_the_demo_exactly_as_main_did(tmp_path: Path) -> None
     got = json.loads((out / "plan.json").read_text())
     keys = ("cell", "position_m", "yaw_rad", "distance_m", "view_centre_uv_m", "view_half_m",
             "cost")
-    assert [{k: p[k] for k in keys} for p in got["poses"]] == want["poses"]
+    assert_same_numbers([{k: p[k] for k in keys} for p in got["poses"]], want["poses"], "poses")
     assert all(p["pitch_rad"] == 0.0 for p in got["poses"])
-    assert got["fixes"] == want["fixes"] and got["rejected"] == want["rejected"]
+    assert_same_numbers(got["fixes"], want["fixes"], "fixes")
+    assert_same_numbers(got["rejected"], want["rejected"], "rejected")
     assert got["tour"]["order"] == want["tour_order"]
     # the verification's own sample may change (i12: 30 k points), not the plan's images
     assert got["verification"]["coverage"] == pytest.approx(want["coverage"], abs=1e-3)
