@@ -81,6 +81,11 @@ _NOTIFY_BURST = 4
 # burst, so there it wakes nothing anyway; a real gimbal device streams out of step.)
 _QUIET_EVENTS = (wire.Battery, wire.LandedState, wire.PositionEstimate, wire.Heartbeat,
                  wire.GimbalAttitude)
+# Events applied without waking the waiters: the attitude (10 Hz, its own phase) updates
+# only the yaw, which every wait reads with the next position (at most one position
+# period later: no wait of the flight ends on the yaw alone); it woke the flight's thread
+# 10 times a second for nothing, 2,100 wake-ups of a 1x demo dry run.
+_SILENT_EVENTS = (wire.Attitude,)
 # Silences longer than this (vehicle s) are remembered for recent_gap_s.
 _GAP_RECORD_S = 0.2
 # The plot's flown track keeps one pose per this many vehicle seconds.
@@ -328,8 +333,9 @@ class Telemetry:
             # Waiters look at the state (and at what the other listeners keep): wake them
             # unless this was a repeat that changed nothing (a battery, landed state or
             # estimate report as before, a camera's heartbeat: a third of the messages)
-            if (self._state is not before or len(self._changes) != noted or after_gap
-                    or not isinstance(event, _QUIET_EVENTS)):
+            if after_gap or (not isinstance(event, _SILENT_EVENTS) and (
+                    self._state is not before or len(self._changes) != noted
+                    or not isinstance(event, _QUIET_EVENTS))):
                 # once the burst has been read (the position and attitude of one tick
                 # come together), or every _NOTIFY_BURST events of a longer one
                 self._unnotified += 1

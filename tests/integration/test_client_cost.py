@@ -99,3 +99,40 @@ def test_evolve_is_replace() -> None:
     assert state.time_boot_s == 1.0 and changed.armed and changed.battery_percent == 80.0
     with pytest.raises(TypeError):
         evolve(state, no_such_field=1)
+
+
+def test_a_hover_wakes_the_flight_with_the_position_not_the_attitude(tmp_path: Path) -> None:
+    """A wait during a hover looks at its condition once per position (10 Hz asked) and
+    its idle timer, not also at every attitude (10 Hz, another phase): those woke the
+    flight's thread 10 more times a vehicle second, for a yaw every wait reads with the
+    next position anyway."""
+    speedup = 5.0
+    port = free_udp_port()
+    with start_sim(["--link", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
+                    "--estimate-delay", "0", "--state-log-rate", "0", "--no-gimbal"]):
+        vehicle = dataclasses.replace(VEHICLE, connect_timeout_s=20.0)
+        options = FlightOptions(connection=f"udpin:127.0.0.1:{port}", log_dir=tmp_path)
+        session = Session(vehicle, options)
+        kinds: collections.Counter[str] = collections.Counter()
+        session.link.listen(lambda event: kinds.update([type(event).__name__]))
+        session.start()
+        checks = [0]
+
+        def never(_state: VehicleState) -> bool:
+            checks[0] += 1
+            return False
+
+        try:
+            session.connect()
+            kinds.clear()
+            start_s = session.clock.now_s()
+            session.telemetry.wait_for(never, 10.0, wall_floor=False)
+            span_s = session.clock.now_s() - start_s
+        finally:
+            session.stop()
+            session.close()
+    assert kinds["Attitude"] / span_s >= 3.0, "the attitude must still stream"
+    # positions (<= 10) + other non-quiet messages (heartbeat 1, mission current 1, home
+    # 0.5, clock samples) + the idle timer when a position is late: measured 13.7-13.9
+    # a vehicle second at 5x; with the attitude waking it too, 18.2
+    assert checks[0] / span_s <= 16.0, f"{checks[0] / span_s:.1f} checks a vehicle second"
