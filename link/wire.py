@@ -1039,6 +1039,8 @@ class Wire:
                         msg = _decode_whole_frame(mav, data)
                     else:
                         values = _decode_fast_frame(mav, fast, data)
+                elif not data and mav.buf_len() == 0:
+                    msg = None  # nothing waiting, nothing buffered: what parse_char says
                 else:
                     msg = mav.parse_char(data)
             except (OSError, ValueError, struct.error, IndexError, TypeError, KeyError,
