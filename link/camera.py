@@ -163,7 +163,7 @@ class CameraClient:
         self._prefetched: object = _NO_CAPTURE  # the capture whose count was asked ahead
         self.recovered = 0  # confirmations obtained by re-request or by the camera's count
         self._poll: Callable[[], None] | None = None
-        link.listen(self._on_event)
+        link.listen(self._on_event, (wire.CaptureStatus, wire.ImageCaptured))
 
     # ------------------------------------------------------------ reader thread
 

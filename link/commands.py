@@ -66,7 +66,7 @@ class Commander:
         self._cond = threading.Condition()
         self._acks: list[wire.CommandAck] = []
         self.log: list[tuple[float, wire.Command, str]] = []  # (vehicle s, command, outcome)
-        link.listen(self._on_event)
+        link.listen(self._on_event, (wire.CommandAck,))
 
     def _on_event(self, event: wire.Event) -> None:
         if isinstance(event, wire.CommandAck):

@@ -73,7 +73,7 @@ class GimbalClient:
         self._counted: float | None = None  # the pitch ``_commands`` counts sends of
         self._commands = 0
         self.commands_sent = 0
-        link.listen(self._on_event)
+        link.listen(self._on_event, (wire.GimbalInfo, wire.GimbalAttitude))
 
     # ------------------------------------------------------------ reader thread
 

@@ -124,7 +124,8 @@ class MissionTransfer:
         self._cond = threading.Condition()
         self._events: collections.deque[wire.Event] = collections.deque(maxlen=256)
         self.resends = 0
-        link.listen(self._on_event)
+        link.listen(self._on_event, (wire.MissionRequest, wire.MissionAck, wire.MissionCount,
+                                     wire.MissionItemIn))
 
     def _on_event(self, event: wire.Event) -> None:
         if isinstance(event, wire.MissionRequest | wire.MissionAck | wire.MissionCount

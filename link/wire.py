@@ -867,7 +867,10 @@ class Wire:
         self._tlog_lock = threading.Lock()
         self._tlog = open(tlog_path, "ab") if tlog_path is not None else None  # noqa: SIM115
         self._tlog_flushed = time.monotonic()
-        self._listeners: list[Callable[[Event], None]] = []
+        # (callback, the event types it wants or None for all), and per event type the
+        # callbacks that want it, built on first use (listen() clears it)
+        self._listeners: list[tuple[Callable[[Event], None], tuple[type, ...] | None]] = []
+        self._routes: dict[type, tuple[Callable[[Event], None], ...]] = {}
         self._idle_listeners: list[Callable[[], None]] = []
         self._bound: tuple[int, frozenset[int]] | None = None
         self._closed = threading.Event()
@@ -917,9 +920,13 @@ class Wire:
         except OSError:
             pass
 
-    def listen(self, callback: Callable[[Event], None]) -> None:
-        """Call ``callback(value)`` from the reader thread for every decoded value."""
-        self._listeners.append(callback)
+    def listen(self, callback: Callable[[Event], None],
+               kinds: tuple[type, ...] | None = None) -> None:
+        """Call ``callback(value)`` from the reader thread for every decoded value (with
+        ``kinds``: only for values of those types; a listener for a few rare kinds is
+        then not called for the 40 positions, attitudes and gimbal reports a second)."""
+        self._listeners.append((callback, kinds))
+        self._routes = {}
 
     def listen_idle(self, callback: Callable[[], None]) -> None:
         """Call ``callback()`` from the reader thread after each burst of messages (when
@@ -1120,8 +1127,15 @@ class Wire:
         return True
 
     def _dispatch(self, events: list[Event]) -> None:
+        routes = self._routes
         for event in events:
-            for callback in self._listeners:
+            kind = type(event)
+            callbacks = routes.get(kind)
+            if callbacks is None:
+                callbacks = routes[kind] = tuple(
+                    callback for callback, kinds in self._listeners
+                    if kinds is None or issubclass(kind, kinds))
+            for callback in callbacks:
                 callback(event)
         self._maybe_flush_tlog()
 
