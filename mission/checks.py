@@ -258,25 +258,67 @@ def _check_captures(path: MissionPath, vehicle: VehicleConfig) -> list[Finding]:
 _SHOWN_ROWS = 8  # rows named in a tolerance warning, so it stays one line
 
 
+@dataclass(frozen=True, slots=True)
+class HoverRisk:
+    """One capture judged against a hover error (``hover_risks``)."""
+
+    row: int
+    radius_m: float
+    """The largest error within the capture's plan in every direction: its margins'
+    ``radius_m`` where path.csv gives them, else its tolerance (a sphere)."""
+    use: float
+    """The share of the margins (or of the tolerance) the error spends pointing the
+    worst way; above 1 the capture is at risk."""
+    case: str
+    """What sets ``radius_m``, in the margins' terms (``CaptureMargins.tightest``: "up
+    0.154 m with depth 0.764 m, 0.151 m in the worst direction", "clearance 0.202 m"),
+    or "tolerance 0.150 m"."""
+
+
+def hover_risks(path: MissionPath, vehicle: VehicleConfig,
+                error_m: float) -> list[HoverRisk]:
+    """Every capture of ``path`` judged as fly-mission judges it, for a vehicle whose
+    position is ``error_m`` off in an unknown direction (check-mission's and
+    plan-mission's tolerance warning, plan.json ``hover``).
+
+    A row with per-axis margins is at risk when that error, pointing the worst way,
+    spends more than its margins (``CaptureMargins.worst_use``: the exact region
+    ``use`` <= 1, whose inscribed ball has the radius ``radius_m``); a row without them
+    when the error exceeds its tolerance (path.csv ``tolerance_m``, else the vehicle's
+    ``capture_tolerance_m``), the sphere the flight client then judges by. The motion
+    during the trigger latency is left out, as the error is a position error.
+    """
+    out = []
+    for i in path.captures:
+        row = path.rows[i]
+        if row.margins is not None:
+            out.append(HoverRisk(i, row.margins.radius_m(), row.margins.worst_use(error_m),
+                                 row.margins.tightest()))
+            continue
+        radius = row.tolerance_m if row.tolerance_m is not None else vehicle.capture_tolerance_m
+        out.append(HoverRisk(i, radius, error_m / radius, f"tolerance {radius:.3f} m"))
+    return out
+
+
 def check_tolerances(path: MissionPath, vehicle: VehicleConfig) -> list[Finding]:
-    """Captures whose tolerance (path.csv ``tolerance_m``, else ``capture_tolerance_m``)
-    is below the vehicle's ``expected_hover_error_m``: a vehicle that hovers that well
-    will often miss them (fly-mission gives up on a capture beyond its tolerance)."""
+    """Captures that an error of the vehicle's ``expected_hover_error_m`` in its worst
+    direction puts beyond their margins (``hover_risks``): a vehicle that hovers that
+    well will often miss them (fly-mission gives up on a capture beyond its margins)."""
     expected = vehicle.expected_hover_error_m
-    tight = [(i, path.rows[i].tolerance_m if path.rows[i].tolerance_m is not None
-              else vehicle.capture_tolerance_m) for i in path.captures]
-    tight = [(i, t) for i, t in tight if t < expected]
+    tight = [r for r in hover_risks(path, vehicle, expected) if r.use > 1.0]
     if not tight:
         return []
-    rows = ", ".join(str(i) for i, _ in tight[:_SHOWN_ROWS])
+    rows = ", ".join(str(r.row) for r in tight[:_SHOWN_ROWS])
     more = f" and {len(tight) - _SHOWN_ROWS} more" if len(tight) > _SHOWN_ROWS else ""
-    worst_row, worst = min(tight, key=lambda item: item[1])
+    worst = max(tight, key=lambda r: r.use)
     return [Finding("warning", "tolerance", None,
                     f"{len(tight)} of {len(path.captures)} captures allow less position error "
-                    f"than the vehicle's expected_hover_error_m {expected:.2f} m (rows {rows}"
-                    f"{more}; tightest {worst:.2f} m at row {worst_row}): expect them retaken "
-                    "or missing; plan-mission keeps hover_margin_m (default: this error) "
-                    "wherever the site allows and names the rest in plan.json 'hover'")]
+                    f"in their worst direction than the vehicle's expected_hover_error_m "
+                    f"{expected:.2f} m (rows {rows}{more}; tightest row {worst.row}: "
+                    f"{worst.case}, use {worst.use:.2f}): expect them retaken or missing; "
+                    "plan-mission keeps each tolerance (the smallest margin) at "
+                    "hover_margin_m (default: this error) wherever the site allows and "
+                    "names the captures at risk in plan.json 'hover'")]
 
 
 MARGIN_ROUNDING_M = 1e-4

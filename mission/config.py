@@ -257,9 +257,11 @@ class VehicleConfig:
                                      default=0.35)
     capture_latency_s: float = num("trigger to exposure: the speed times this is added to "
                                    "the measured error", lo=0, hi=5, default=0.15)
-    expected_hover_error_m: float = num("typical position error of this vehicle in hover "
-                                        "(PX4 SIH about 0.2 m); plans with less tolerance "
-                                        "are warned about", lo=0, hi=10, default=0.2)
+    expected_hover_error_m: float = num("typical size of this vehicle's position error in "
+                                        "hover, in any direction (PX4 SIH about 0.2 m); "
+                                        "captures whose margins an error this size in its "
+                                        "worst direction exceeds are warned about", lo=0,
+                                        hi=10, default=0.2)
     capture_passes: int = whole("revisits of the missing captures before returning home",
                                 lo=0, hi=5, default=1)
     revisit_window_s: float = num("capture window of a revisit (second chance): the flight "

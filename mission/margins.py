@@ -57,6 +57,33 @@ class CaptureMargins:
         return min(self.clear_m, _plane_distance(self.along_m, self.depth_m),
                    _plane_distance(self.up_m, self.depth_m))
 
+    def worst_use(self, error_m: float) -> float:
+        """The share of the margins a still photograph ``error_m`` off spends when the
+        error points the worst way: ``error_m / radius_m()``, above 1 a plan-breaker.
+
+        Why that is exact: without motion ``use`` is positively homogeneous
+        (``use(k o) = k use(o)`` for k >= 0), so its largest value over offsets of
+        length ``error_m`` is ``error_m`` times its largest over unit offsets; there each
+        term peaks by Cauchy-Schwarz, ``max |r| / along + |f| / depth`` over
+        ``r^2 + f^2 <= 1`` is ``hypot(1 / along, 1 / depth)`` (the direction
+        ``(1 / along, 1 / depth)``, mostly along the smaller margin), the clearance term
+        at ``1 / clear``, and the largest of the three is ``1 / radius_m()``.
+        """
+        return error_m / self.radius_m()
+
+    def tightest(self) -> str:
+        """Which margins set ``radius_m``, in their own terms (for a one-line warning):
+        "up 0.154 m with depth 0.764 m, 0.151 m in the worst direction" (a shift up and
+        toward the wall together), "along ... with depth ..." or "clearance 0.202 m"."""
+        up = _plane_distance(self.up_m, self.depth_m)
+        along = _plane_distance(self.along_m, self.depth_m)
+        if self.clear_m <= min(up, along):
+            return f"clearance {self.clear_m:.3f} m"
+        name, margin, radius = ("up", self.up_m, up) if up <= along else ("along",
+                                                                            self.along_m, along)
+        return (f"{name} {margin:.3f} m with depth {self.depth_m:.3f} m, {radius:.3f} m in "
+                "the worst direction")
+
     def values(self) -> tuple[float, float, float, float]:
         """The margins in ``COLUMNS`` order."""
         return (self.along_m, self.up_m, self.depth_m, self.clear_m)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mission.checks import hover_risks
 from mission.georef import Georef
 from mission.margins import CaptureMargins
 from mission.path import MissionPath, PathRow, write_path_csv
@@ -67,21 +68,32 @@ def capture_margins_m(plan: Plan) -> np.ndarray:
 
 def hover_section(plan: Plan) -> dict:
     """plan.json's ``hover``: the margin every capture was to keep, where it came from,
-    and the captures whose tolerance stays below it (pose, cell, path row, tolerance:
-    the site allowed no better, or only a split that would not reach it)."""
+    the tolerances' and the worst-direction radii's minimum and median, and ``below``:
+    the captures at risk from an error of that margin, judged as check-mission judges
+    path.csv (``mission.checks.hover_risks``: with per-axis margins, the error pointing
+    the worst way spends more than them). Each names its pose, cell, path row,
+    tolerance, radius, the share ``use`` the error spends and what sets the radius."""
     margin = plan.poses.hover_margin_m
     tolerance = capture_tolerances_m(plan)
-    row_of = {int(k): r for r, k in enumerate(plan.path.pose) if k >= 0}
-    below = [{"pose": i, "cell": int(plan.poses.poses.cell[i]), "path_row": row_of.get(i),
-              "tolerance_m": round(float(t), 4)}
-             for i, t in enumerate(tolerance) if t < margin - 1e-9]
+    risks = hover_risks(mission_path(plan), plan.config.vehicle, margin)
+    radius = np.array([r.radius_m for r in risks])
+    below = []
+    for r in risks:
+        pose = int(plan.path.pose[r.row])
+        if r.use > 1.0:
+            below.append({"pose": pose, "cell": int(plan.poses.poses.cell[pose]),
+                          "path_row": r.row, "tolerance_m": round(float(tolerance[pose]), 4),
+                          "radius_m": round(r.radius_m, 4), "use": round(r.use, 4),
+                          "tightest": r.case})
     given = plan.config.planner.hover_margin_m
     return {"margin_m": margin,
             "from": "vehicle expected_hover_error_m" if given is None
             else "planner hover_margin_m",
             "tolerance_min_m": _num(tolerance.min()) if len(tolerance) else None,
             "tolerance_median_m": _num(np.median(tolerance)) if len(tolerance) else None,
-            "below": below}
+            "radius_min_m": _num(radius.min()) if len(radius) else None,
+            "radius_median_m": _num(np.median(radius)) if len(radius) else None,
+            "below": sorted(below, key=lambda b: b["pose"])}
 
 
 def path_pitch_rad(plan: Plan) -> np.ndarray:

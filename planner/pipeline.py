@@ -108,8 +108,9 @@ def candidate_region(plane: Plane, cells: Cells, config: MissionConfig) -> tuple
 
 def hover_margin_m(config: MissionConfig) -> float:
     """The capture tolerance every pose should keep (m): the planner's ``hover_margin_m``,
-    else the vehicle's ``expected_hover_error_m``, the number fly-mission and
-    check-mission hold the plan's tolerances against."""
+    else the vehicle's ``expected_hover_error_m``, the error check-mission and
+    plan-mission hold each capture's margins against in its worst direction
+    (``mission.checks.hover_risks``)."""
     given = config.planner.hover_margin_m
     return config.vehicle.expected_hover_error_m if given is None else given
 

@@ -48,18 +48,24 @@ def summary_table(document: dict) -> Table:
 
 
 def _tolerance_text(hover: dict, images: int) -> str:
-    """The captures' tolerances against the hover margin, naming the poses below it."""
+    """The captures' tolerances and worst-direction radii against the hover margin,
+    naming the poses it puts at risk (plan.json ``hover.below``, with their radius)."""
     text = (f"min {hover['tolerance_min_m']:.3f} m, median "
-            f"{hover['tolerance_median_m']:.3f} m; ")
+            f"{hover['tolerance_median_m']:.3f} m")
+    if hover.get("radius_min_m") is not None:
+        text += (f" (worst direction {hover['radius_min_m']:.3f} / "
+                 f"{hover['radius_median_m']:.3f} m)")
+    text += "; "
     below = hover["below"]
     if hover["margin_m"] <= 0:
         return text + "no hover margin required"
     if not below:
-        return text + f"all >= the hover margin {hover['margin_m']:.2f} m"
-    shown = ", ".join(f"{b['pose']} ({b['tolerance_m']:.3f} m)" for b in below[:6])
+        return text + f"all hold the hover margin {hover['margin_m']:.2f} m"
+    shown = ", ".join(f"{b['pose']} ({b.get('radius_m', b['tolerance_m']):.3f} m)"
+                      for b in below[:6])
     more = f" and {len(below) - 6} more" if len(below) > 6 else ""
     return (text + f"{len(below)} of {images} below the hover margin "
-            f"{hover['margin_m']:.2f} m: poses {shown}{more}")
+            f"{hover['margin_m']:.2f} m in the worst direction: poses {shown}{more}")
 
 
 def ladder_table(document: dict) -> Table | None:

@@ -17,11 +17,14 @@ from mission.checks import (
     CheckLimits,
     Finding,
     check_mission,
+    check_tolerances,
     flight_time_s,
     flight_volume,
+    hover_risks,
     is_fit_to_fly,
 )
 from mission.config import load_camera, load_planner_params, load_vehicle
+from mission.frames import ViewOffset
 from mission.margins import CaptureMargins
 from mission.path import MissionPath, PathRow, format_path_csv
 
@@ -405,3 +408,68 @@ def test_margins_that_contradict_the_tolerance() -> None:
     via = dataclasses.replace(START, margins=margins)
     assert ("margins", 0) in _codes(check_mission(_path(via, planned, START), VEHICLE),
                                     "warning")
+
+
+# along 0.30, up 0.20, depth 1.00, clearance 0.50 m: the planner's tolerance is 0.20 m
+UP_BOUND = CaptureMargins(along_m=0.30, up_m=0.20, depth_m=1.00, clear_m=0.50)
+CLEAR_BOUND = CaptureMargins(along_m=0.50, up_m=0.50, depth_m=2.00, clear_m=0.18)
+
+
+def test_the_worst_direction_spends_the_error_over_the_margins_radius() -> None:
+    """UP_BOUND: ``use`` of a still offset (r, u, f) is max(|r| / 0.3 + |f|, |u| / 0.2 +
+    |f|, |o| / 0.5); over unit offsets the up term peaks at hypot(5, 1) = 5.099 in the
+    direction (u, f) = (5, 1) / sqrt(26) (the along term at hypot(3.33, 1) = 3.48, the
+    clearance one at 2), so the radius is 1 / sqrt(26) = 0.1961 m and a 0.20 m error
+    spends 0.2 sqrt(26) = 1.0198: 0.1961 m up and 0.0392 m toward the wall, 0.1961 / 0.20
+    + 0.0392 / 1.0. Within the 0.20 m tolerance, yet beyond the margins; 0.19 m: 0.969.
+    CLEAR_BOUND: the clearance binds (0.18 m < 1 / hypot(2, 0.5) = 0.485 m): 1.111."""
+    assert UP_BOUND.radius_m() == pytest.approx(1 / math.sqrt(26))
+    assert UP_BOUND.worst_use(0.20) == pytest.approx(1.0198, abs=1e-4)
+    assert UP_BOUND.worst_use(0.19) == pytest.approx(0.9688, abs=1e-4)
+    worst = ViewOffset(right_m=0.0, up_m=0.2 * 5 / math.sqrt(26), forward_m=0.2 / math.sqrt(26))
+    assert (worst.up_m, worst.forward_m) == pytest.approx((0.1961, 0.0392), abs=1e-4)
+    assert UP_BOUND.use(worst) == pytest.approx(UP_BOUND.worst_use(0.20))
+    rng = np.random.default_rng(7)
+    for margins in (UP_BOUND, CLEAR_BOUND):
+        for d in rng.normal(size=(20_000, 3)):
+            d *= 0.20 / np.linalg.norm(d)
+            assert margins.use(ViewOffset(*d)) <= margins.worst_use(0.20) + 1e-12
+    assert UP_BOUND.tightest() == ("up 0.200 m with depth 1.000 m, 0.196 m in the worst "
+                                   "direction")
+    assert CLEAR_BOUND.worst_use(0.20) == pytest.approx(0.20 / 0.18)
+    assert CLEAR_BOUND.tightest() == "clearance 0.180 m"
+    along = CaptureMargins(along_m=0.19, up_m=0.40, depth_m=0.80, clear_m=0.50)
+    assert along.tightest() == ("along 0.190 m with depth 0.800 m, 0.185 m in the worst "
+                                "direction")  # 1 / hypot(1 / 0.19, 1 / 0.8) = 0.1849
+
+
+def test_tolerance_warning_judges_margins_in_the_worst_direction() -> None:
+    """The demo vehicle's expected_hover_error_m 0.2 m against four captures: UP_BOUND
+    (tolerance 0.20 m: the scalar rule let it pass; its margins spend 1.02), a row with
+    only tolerance_m 0.15 m (0.2 / 0.15 = 1.33), a row with neither (the vehicle's
+    capture_tolerance_m 0.35 m: 0.57) and CLEAR_BOUND (1.11): three at risk, the
+    tightest the scalar row; with margins alone the tightest names them."""
+    assert VEHICLE.expected_hover_error_m == 0.2 and VEHICLE.capture_tolerance_m == 0.35
+    up = dataclasses.replace(SHOT, tolerance_m=0.20, margins=UP_BOUND)
+    scalar = dataclasses.replace(SHOT, tolerance_m=0.15)
+    default = dataclasses.replace(SHOT, tolerance_m=None)
+    clear = dataclasses.replace(SHOT, tolerance_m=0.18, margins=CLEAR_BOUND)
+    path = _path(START, up, scalar, default, clear, START)
+    risks = hover_risks(path, VEHICLE, 0.2)
+    assert [(r.row, round(r.use, 4)) for r in risks] == [(1, 1.0198), (2, 1.3333),
+                                                         (3, 0.5714), (4, 1.1111)]
+    (finding,) = check_tolerances(path, VEHICLE)
+    assert finding.severity == "warning" and "\n" not in finding.message
+    assert finding.message.startswith(
+        "3 of 4 captures allow less position error in their worst direction than the "
+        "vehicle's expected_hover_error_m 0.20 m (rows 1, 2, 4; tightest row 2: "
+        "tolerance 0.150 m, use 1.33): expect them")
+    (finding,) = check_tolerances(_path(START, up, default, clear, START), VEHICLE)
+    assert "(rows 1, 3; tightest row 3: clearance 0.180 m, use 1.11)" in finding.message
+    (finding,) = check_tolerances(_path(START, up, default, START), VEHICLE)
+    assert ("(rows 1; tightest row 1: up 0.200 m with depth 1.000 m, 0.196 m in the "
+            "worst direction, use 1.02)") in finding.message
+    calm = dataclasses.replace(VEHICLE, expected_hover_error_m=0.19)
+    assert check_tolerances(_path(START, up, default, START), calm) == []
+    assert check_tolerances(path, dataclasses.replace(VEHICLE, expected_hover_error_m=0.0)) == []
+    assert ("tolerance", None) in _codes(check_mission(path, VEHICLE), "warning")

@@ -136,10 +136,13 @@ def demo(demo_plan_once) -> tuple[Path, str]:
 
 
 def test_demo_captures_keep_the_hover_error_or_are_named(demo: tuple[Path, str]) -> None:
-    """Every capture's tolerance_m in path.csv is at least the vehicle's 0.2 m, except
-    the ones plan.json's ``hover.below`` names (pose, path row, tolerance), the ones the
-    site allowed no better: before the margin 10 of 32 were below, the tightest 0.09 m;
-    now at most 7 (5 of them within 1 cm of it, one a sub-view beside the chandelier)."""
+    """Every capture's tolerance_m in path.csv is at least the vehicle's 0.2 m except at
+    most 7 (5 of them within 1 cm of it, one a sub-view beside the chandelier; before
+    the margin 10 of 32 were below, the tightest 0.09 m), and plan.json's
+    ``hover.below`` names every capture a 0.2 m error in its worst direction puts beyond
+    its margins (pose, path row, tolerance, radius, use), as check-mission judges
+    path.csv: those 7 and 14 more whose vertical margin of 0.2001-0.201 m holds, with
+    the footprint's shrinking toward the wall, only 0.196-0.197 m (use 1.016-1.021)."""
     out, err = demo
     doc = json.loads((out / "plan.json").read_text())
     path = read_path_csv(out / "path.csv")
@@ -147,14 +150,20 @@ def test_demo_captures_keep_the_hover_error_or_are_named(demo: tuple[Path, str])
     assert hover["margin_m"] == 0.2 and hover["from"] == "vehicle expected_hover_error_m"
     below = {b["path_row"]: b for b in hover["below"]}
     for row in path.captures:
-        tolerance = path.rows[row].tolerance_m
+        r = path.rows[row]
+        use = r.margins.worst_use(0.2)
         if row in below:
-            assert tolerance == pytest.approx(below[row]["tolerance_m"], abs=1e-4)
-            assert tolerance < 0.2
+            assert r.tolerance_m == pytest.approx(below[row]["tolerance_m"], abs=1e-4)
+            assert below[row]["radius_m"] == pytest.approx(r.margins.radius_m(), abs=1e-4)
+            assert use == pytest.approx(below[row]["use"], abs=1e-4) and use > 1
         else:
-            assert tolerance >= 0.2, f"row {row}: tolerance {tolerance} m is not named"
-    assert len(below) <= 7 and min(b["tolerance_m"] for b in below.values()) >= 0.15
+            assert r.tolerance_m >= 0.2 and use <= 1, f"row {row}: use {use} is not named"
+    scalar = {row for row in path.captures if path.rows[row].tolerance_m < 0.2}
+    assert scalar <= set(below) and len(scalar) <= 7
+    assert min(b["tolerance_m"] for b in below.values()) >= 0.15
     assert sum(b["tolerance_m"] < 0.19 for b in below.values()) <= 1
+    assert sum(b["use"] > 1.05 for b in below.values()) <= 1
+    assert max(b["use"] for b in below.values()) == pytest.approx(1.33, abs=0.01)
     assert [p["tolerance_m"] for p in doc["poses"]] == pytest.approx(
         [path.rows[r].tolerance_m for r in sorted(path.captures,
                                                    key=lambda r: _pose_of(doc, path, r))],
@@ -164,10 +173,11 @@ def test_demo_captures_keep_the_hover_error_or_are_named(demo: tuple[Path, str])
     fixes = [f for f in doc["fixes"] if "for the hover margin" in f["outcome"]]
     assert fixes, "some cell was split to keep the margin"
     summary = _tolerance_text(hover, len(path.captures))
-    assert f"{len(below)} of {len(path.captures)} below the hover margin 0.20 m" in summary
-    assert all(f"{b['pose']} ({b['tolerance_m']:.3f} m)" in summary
-               for b in hover["below"][:6])
-    assert f"{len(below)} of {len(path.captures)} captures allow less" in err
+    assert (f"{len(below)} of {len(path.captures)} below the hover margin 0.20 m in the "
+            "worst direction") in summary
+    assert all(f"{b['pose']} ({b['radius_m']:.3f} m)" in summary for b in hover["below"][:6])
+    assert (f"{len(below)} of {len(path.captures)} captures allow less position error in "
+            "their worst direction") in err
 
 
 def _pose_of(doc: dict, path, row: int) -> int:
