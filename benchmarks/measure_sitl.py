@@ -14,7 +14,8 @@ parameters and the answers to the camera commands with and without a camera, the
 flight with a plain pymavlink client (not the project's link/): take off to 2 m, hover
 30 s (estimate wander, true wander from the simulator's ground truth, the estimator's own
 accuracy fields), a 2 m step north (rise time, overshoot), a setpoint moving at 1 m/s for
-6 m (lag behind it), land. The real ones need ../shared/sitl. The camera and no-camera
+6 m (lag behind it), a 1 m step up and a setpoint climbing at 0.5 m/s for 6 s (the
+vertical axis's own response), land. The real ones need ../shared/sitl. The camera and no-camera
 runs of one autopilot use one SITL instance, one after the other.
 """
 
@@ -121,11 +122,12 @@ def accuracy_fields(probe: Probe, t0: float, t1: float) -> dict[str, float]:
     return out
 
 
-def step_stats(probe: Probe, t0: float, t1: float, start_n: float, step_m: float
-               ) -> dict[str, float]:
-    """Rise time (10-90 %), overshoot, settle time (within 0.1 m) of a north step."""
+def step_stats(probe: Probe, t0: float, t1: float, start_n: float, step_m: float,
+               up: bool = False) -> dict[str, float]:
+    """Rise time (10-90 %), overshoot, settle time (within 0.1 m) of a north step (``up``:
+    a step up, ``start_n`` then the starting height above the origin)."""
     est = local_xyz(probe, t0, t1)
-    frac = [(t - t0, (n - start_n) / step_m) for t, n, _, _ in est]
+    frac = [(t - t0, ((-d if up else n) - start_n) / step_m) for t, n, _, d in est]
     t10 = next((t for t, f in frac if f >= 0.1), None)
     t90 = next((t for t, f in frac if f >= 0.9), None)
     if t10 is None or t90 is None:  # never got there (a loaded machine, a stalled link)
@@ -136,11 +138,13 @@ def step_stats(probe: Probe, t0: float, t1: float, start_n: float, step_m: float
             "settle_0.1m_s": round(settle, 2)}
 
 
-def ramp_stats(probe: Probe, t0: float, t1: float, start_n: float, speed: float
-               ) -> dict[str, float]:
-    """Steady lag of the estimate behind a setpoint moving north at `speed`."""
+def ramp_stats(probe: Probe, t0: float, t1: float, start_n: float, speed: float,
+               up: bool = False) -> dict[str, float]:
+    """Steady lag of the estimate behind a setpoint moving north at `speed` (``up``: up,
+    ``start_n`` the starting height)."""
     est = local_xyz(probe, t0, t1)
-    lags = [start_n + speed * (t - t0) - n for t, n, _, _ in est if t - t0 > 3.0]
+    lags = [start_n + speed * (t - t0) - (-d if up else n) for t, n, _, d in est
+            if t - t0 > 3.0]
     return {"lag_m_median": round(statistics.median(lags), 3),
             "lag_s": round(statistics.median(lags) / speed, 2)}
 
@@ -184,6 +188,21 @@ def fly(probe: Probe) -> dict[str, object]:
         probe.setpoint = (start + 1.0 * (probe.boot_ms / 1000.0 - ramp_t), e0, hover[2])
         probe.pump(probe.sitl.wall_s(0.05))
     result["ramp_1m_s"] = ramp_stats(probe, ramp_t, ramp_t + 6.0, start, 1.0)
+    # the vertical axis, shaped separately (a climbing segment leaves its line when the
+    # two lag differently): a 1 m step up, then a setpoint climbing at 0.5 m/s for 6 s
+    north = start + 6.0
+    probe.setpoint = (north, e0, hover[2])
+    probe.sim_wait(8.0)
+    step_t = probe.boot_ms / 1000.0
+    probe.setpoint = (north, e0, hover[2] - 1.0)
+    probe.sim_wait(10.0)
+    result["step_up_1m"] = step_stats(probe, step_t, step_t + 10.0, -hover[2], 1.0, up=True)
+    ramp_t = probe.boot_ms / 1000.0
+    base = -hover[2] + 1.0
+    while probe.boot_ms / 1000.0 < ramp_t + 6.0:
+        probe.setpoint = (north, e0, -(base + 0.5 * (probe.boot_ms / 1000.0 - ramp_t)))
+        probe.pump(probe.sitl.wall_s(0.05))
+    result["ramp_up_0.5m_s"] = ramp_stats(probe, ramp_t, ramp_t + 6.0, base, 0.5, up=True)
     probe.setpoint = None
     probe.command(21)
     probe.sim_wait(15.0)
@@ -240,6 +259,9 @@ TABLE_ROWS = (  # (label, phase, keys joined by " / ")
     ("2 m step: rise 10-90 % (s) / overshoot (%) / settle 0.1 m (s)", "step_2m",
      ("rise_10_90_s", "overshoot_pct", "settle_0.1m_s")),
     ("1 m/s ramp: lag (m) / (s)", "ramp_1m_s", ("lag_m_median", "lag_s")),
+    ("1 m step up: rise 10-90 % (s) / overshoot (%) / settle 0.1 m (s)", "step_up_1m",
+     ("rise_10_90_s", "overshoot_pct", "settle_0.1m_s")),
+    ("0.5 m/s climb: lag (m) / (s)", "ramp_up_0.5m_s", ("lag_m_median", "lag_s")),
 )
 
 
