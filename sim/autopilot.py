@@ -7,6 +7,7 @@ already met the rules it will meet in the field. The motion itself is sim.kinema
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
@@ -32,7 +33,8 @@ MASK_POS_VEL_YAW = 0x09C0  # 2496: position + velocity feed-forward + yaw
 MASK_POS_VEL_ACC_YAW = 0x0800  # 2048: position + velocity + acceleration + yaw
 ACCEPTED_MASKS = (MASK_POS_YAW, MASK_POS, MASK_POS_VEL_YAW, MASK_POS_VEL_ACC_YAW)
 """What both real autopilots accept; the feed-forward is not modelled (the stub's
-controller follows the position), so it is read and ignored."""
+controller follows the position): it only tells a target without it
+(``Target.position_only``: ArduPilot shapes its vertical axis apart)."""
 FORCE_MAGIC = 21196
 TAKEOFF_REACHED_M = 0.15
 POSITION_LOSS_LAND_S = 1.0
@@ -441,11 +443,12 @@ class Autopilot(ABC):
             return None
         if not all(math.isfinite(c) for c in (x, y, z)):
             return None
+        plain = type_mask in (MASK_POS_YAW, MASK_POS)  # no feed-forward
         if type_mask != MASK_POS:  # the yaw is given
             if not math.isfinite(yaw):
                 return None
-            return Target(x, y, min(z, 0.0), wrap_pi(yaw))
-        return Target(x, y, min(z, 0.0), None)
+            return Target(x, y, min(z, 0.0), wrap_pi(yaw), position_only=plain)
+        return Target(x, y, min(z, 0.0), None, position_only=plain)
 
 
 class Px4Autopilot(Autopilot):
@@ -616,8 +619,7 @@ class Px4Autopilot(Autopilot):
         if target is None:
             return False
         if target.yaw_rad is None:
-            target = Target(target.north_m, target.east_m, target.down_m,
-                            self.vehicle.yaw_rad)
+            target = dataclasses.replace(target, yaw_rad=self.vehicle.yaw_rad)
         self.setpoint = target
         self.last_setpoint_s = self.now_s
         if self.mode == "OFFBOARD" and self.armed:
@@ -774,7 +776,7 @@ class ArduPilotAutopilot(Autopilot):
             v = self.vehicle
             dn, de = target.north_m - float(v.pos[0]), target.east_m - float(v.pos[1])
             yaw = math.atan2(de, dn) if math.hypot(dn, de) > 0.5 else v.yaw_rad
-            target = Target(target.north_m, target.east_m, target.down_m, yaw)
+            target = dataclasses.replace(target, yaw_rad=yaw)
         self.setpoint = target
         self.last_setpoint_s = self.now_s
         self._track_setpoint()  # a target during takeoff replaces the takeoff, as in GUIDED

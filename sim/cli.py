@@ -103,6 +103,18 @@ def _response(text: str) -> tuple[float, float]:
     return value
 
 
+def _vertical_response(text: str) -> tuple[float, float, float]:
+    wn, sep, rest = text.partition(":")
+    zeta, sep2, gain = rest.partition(":")
+    if not (sep and sep2):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected WN:ZETA:GAIN (rad/s : damping "
+                                         "ratio : 1/s)")
+    value = (*_response(f"{wn}:{zeta}"), _non_negative(gain))
+    if not 0.1 <= value[2] <= 20.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: GAIN must be within 0.1..20")
+    return value
+
+
 def _window(text: str) -> Window:
     start, sep, duration = text.partition(":")
     if not sep:
@@ -154,6 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--response", type=_response, metavar="WN:ZETA",
                    help="second-order position-controller response, natural frequency "
                         "(rad/s) and damping (default PX4 1.2:0.45, ArduPilot 2.0:0.55)")
+    r.add_argument("--vertical-response", type=_vertical_response, metavar="WN:ZETA:GAIN",
+                   help="the vertical axis's own response and approach gain (1/s), as "
+                        "ArduPilot shapes climbs apart (default ArduPilot 3.0:0.5:4, PX4 "
+                        "as --response with gain 1.5)")
     r.add_argument("--gps-early", type=_non_negative, metavar="S",
                    help="ArduPilot: SYS_STATUS calls GPS healthy S s before EKF_STATUS_REPORT "
                         "has a position (default 3)")
@@ -255,7 +271,9 @@ def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for -
     return SimOptions(
         link=link, flavour=args.autopilot, speedup=args.speedup, seed=args.seed, limits=limits,
         home=home, state_log=args.state_log, state_log_rate_hz=args.state_log_rate,
-        hover=hover, response=pick("response", real.response), camera=not args.no_camera,
+        hover=hover, response=pick("response", real.response),
+        vertical_response=pick("vertical_response", real.vertical_response),
+        camera=not args.no_camera,
         gps_early_s=min(pick("gps_early", real.gps_early_s), pick("estimate_delay", 5.0)),
         px4_trigger=pick("px4_camera", "component") == "trigger",
         estimate_ready_s=pick("estimate_delay", 5.0),

@@ -33,14 +33,17 @@ class Realism:
 
     Sizes are standard deviations per horizontal axis (sim/estimate.py); `response` is the
     position controller's second-order (natural frequency rad/s, damping ratio), None the
-    ideal 0.15 s first-order lag; `gps_early_s`: ArduPilot's SYS_STATUS calls GPS healthy
-    this long before EKF_STATUS_REPORT has a position."""
+    ideal 0.15 s first-order lag; `vertical_response` the vertical axis's own (natural
+    frequency, damping ratio, approach gain 1/s), None as the horizontal ones;
+    `gps_early_s`: ArduPilot's SYS_STATUS calls GPS healthy this long before
+    EKF_STATUS_REPORT has a position."""
 
     hover_wander_m: float = 0.0
     estimate_error_m: float = 0.0
     position_noise_m: float = 0.0
     response: tuple[float, float] | None = None
     gps_early_s: float = 0.0
+    vertical_response: tuple[float, float, float] | None = None
 
 
 IDEAL = Realism()
@@ -48,12 +51,17 @@ IDEAL = Realism()
 
 REALISM = {
     "px4": Realism(0.22, 0.2, 0.02, (1.2, 0.45)),
-    "ardupilot": Realism(0.005, 0.005, 0.002, (2.0, 0.55), gps_early_s=3.0),
+    "ardupilot": Realism(0.005, 0.005, 0.002, (2.0, 0.55), gps_early_s=3.0,
+                         vertical_response=(3.0, 0.5, 4.0)),
 }
 """sim-vehicle's defaults, from the real SITLs (benchmarks/measure_sitl.py; docs/simulator.md,
 "Real autopilots vs the stub"). PX4 SIH in hold: estimate std 0.14-0.43 m per axis, truth
 0.2-0.7 m, estimate 0.21-0.29 m rms off the truth, step overshoot 8-12 %, ramp lag 1.4 s.
-ArduPilot SITL: a few mm in hover, overshoot 5 %, ramp lag 1.2 s; its SYS_STATUS calls GPS
+ArduPilot SITL: a few mm in hover, overshoot 5 %, ramp lag 1.2 s; for position-only
+setpoints vertically apart from that (so a climbing segment leaves its line: 0.18 m on
+sitl_path.csv's first climb), a 1 m step up rising in 1.1 s (10-90 %) with 6 % overshoot,
+settled in 1.8 s, a 0.5 m/s climb 0.71 s behind: the stub's vertical (3.0 rad/s, 0.5,
+approach gain 4 /s) gives 1.1 s, 7 %, 1.6 s, 0.69 s (2026-12-22). Its SYS_STATUS calls GPS
 healthy 31 s before the EKF has a position (armable at 41 s): the stub keeps that
 disagreement within its own 5 s boot (`--estimate-delay 41 --gps-early 31` for the real
 lengths)."""

@@ -55,6 +55,13 @@ class Target:
     down_m: float
     yaw_rad: float | None  # None: keep the current heading
     land: bool = False
+    position_only: bool = False
+    """A position setpoint without feed-forward (SET_POSITION_TARGET_LOCAL_NED, position
+    and yaw only): ArduPilot's GUIDED shapes it per axis group (``input_pos_NEU_cm``), so
+    ``Multicopter.vertical_response`` applies. Not with velocity or acceleration
+    feed-forward (one kinematic state, shaped as a whole; the feed-forward itself is not
+    modelled: the stub follows the position), nor to holds, take-offs, landings or
+    mission items (AUTO keeps to the line between waypoints)."""
 
 
 class _State:
@@ -102,6 +109,12 @@ class Multicopter:
         """(natural frequency rad/s, damping ratio): the setpoint reaches the controller
         through this second-order filter, as the real autopilots' position controllers
         respond (overshoot, ramp lag 2 zeta / wn); None: the 0.15 s first-order lag."""
+        self.vertical_response: tuple[float, float, float] | None = None
+        """(natural frequency rad/s, damping ratio, approach gain 1/s) of the vertical
+        axis alone, None: as the horizontal ones (``response``, POSITION_GAIN_1_S).
+        ArduPilot shapes horizontal and vertical motion separately and climbs with less
+        lag, so a climbing segment leaves its straight line; one response for all three
+        axes keeps the vehicle on it. Used for ``Target.position_only`` targets alone."""
 
     def pose(self) -> Pose:
         """The true state now."""
@@ -152,7 +165,8 @@ class Multicopter:
             ge = target.east_m + s.off_e
             gd = 1.0 if target.land else target.down_m + s.off_d
             # below the ground when landing: keep descending until contact
-            self._filter(s, gn, ge, gd, h)
+            vertical = self.vertical_response if target.position_only else None
+            self._filter(s, gn, ge, gd, h, vertical)
             en, ee, ed = s.tn - s.pn, s.te - s.pe, s.td - s.pd
             dvn = dve = dvd = 0.0
             err_h = math.hypot(en, ee)
@@ -163,9 +177,10 @@ class Multicopter:
                 dve = ee / err_h * speed
             err_v = abs(ed)
             vmax_v = LAND_SPEED_M_S if target.land else lim.max_speed_v_m_s
+            gain_v = POSITION_GAIN_1_S if vertical is None else vertical[2]
             if err_v > 1e-6:
                 speed = min(vmax_v, math.sqrt(2.0 * 0.8 * lim.max_accel_m_s2 * err_v),
-                            POSITION_GAIN_1_S * err_v)
+                            gain_v * err_v)
                 dvd = math.copysign(speed, ed)
             if target.land:
                 dvd = LAND_SPEED_M_S
@@ -197,22 +212,29 @@ class Multicopter:
         else:
             self.yaw_rate_rad_s = 0.0
 
-    def _filter(self, s: _State, gn: float, ge: float, gd: float, h: float) -> None:
+    def _filter(self, s: _State, gn: float, ge: float, gd: float, h: float,
+                vertical: tuple[float, float, float] | None) -> None:
         if self.response is None:
             k = min(1.0, h / SETPOINT_LAG_S)
             s.tn += k * (gn - s.tn)
             s.te += k * (ge - s.te)
-            s.td += k * (gd - s.td)
-            return
-        wn, zeta = self.response
-        w2, damp = wn * wn, 2.0 * zeta * wn
-        # semi-implicit Euler: stable for wn * h << 1
-        s.tvn += (w2 * (gn - s.tn) - damp * s.tvn) * h
-        s.tve += (w2 * (ge - s.te) - damp * s.tve) * h
-        s.tvd += (w2 * (gd - s.td) - damp * s.tvd) * h
-        s.tn += s.tvn * h
-        s.te += s.tve * h
-        s.td += s.tvd * h
+            if vertical is None:
+                s.td += k * (gd - s.td)
+        else:
+            wn, zeta = self.response
+            w2, damp = wn * wn, 2.0 * zeta * wn
+            # semi-implicit Euler: stable for wn * h << 1
+            s.tvn += (w2 * (gn - s.tn) - damp * s.tvn) * h
+            s.tve += (w2 * (ge - s.te) - damp * s.tve) * h
+            s.tn += s.tvn * h
+            s.te += s.tve * h
+            if vertical is None:
+                s.tvd += (w2 * (gd - s.td) - damp * s.tvd) * h
+                s.td += s.tvd * h
+        if vertical is not None:
+            wn_v, zeta_v, _ = vertical
+            s.tvd += (wn_v * wn_v * (gd - s.td) - 2.0 * zeta_v * wn_v * s.tvd) * h
+            s.td += s.tvd * h
 
     def _integrate(self, s: _State, h: float) -> None:
         sn, se, sd = s.vn * h, s.ve * h, s.vd * h

@@ -53,6 +53,7 @@ class SimOptions:
     state_log_rate_hz: float = 10.0
     hover: HoverModel = field(default_factory=HoverModel)
     response: tuple[float, float] | None = None
+    vertical_response: tuple[float, float, float] | None = None
     camera: bool = True
     px4_trigger: bool = False
     gps_early_s: float = 0.0
@@ -101,6 +102,7 @@ class Simulator:
                 setup_outgoing(self.mav_gimbal, opts.signing_key, 0)
         self.vehicle = Multicopter(opts.limits)
         self.vehicle.response = opts.response
+        self.vehicle.vertical_response = opts.vertical_response
         sag = 4.0 if opts.battery_sag else 1.0
         self.battery = Battery(BatteryModel(sag_factor=sag))
         self.gimbal = GimbalManager(opts.flavour, g, rng_gimbal, self.mav, self.mav_gimbal,
@@ -296,6 +298,8 @@ class Simulator:
                        hover_wander_m=o.hover.wander_m, estimate_error_m=o.hover.error_m,
                        position_noise_m=o.hover.noise_m,
                        response=list(o.response) if o.response else None,
+                       vertical_response=(list(o.vertical_response) if o.vertical_response
+                                          else None),
                        gps_early_s=o.gps_early_s, gimbal=o.gimbal.present,
                        gimbal_compid=GIMBAL_COMPID if self.mav_gimbal is not None else (
                            AUTOPILOT_COMPID if o.gimbal.present else None),

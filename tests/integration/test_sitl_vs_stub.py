@@ -214,9 +214,11 @@ BOUNDED = {
             "mission_time_s"),
 }
 """The statistics compared per autopilot. ArduPilot's cross-track is not: on this path
-(straight segments, stops at every row) the real SITL leaves the line by up to 0.19 m
-(climbs shift it sideways) and the stub, whose second-order response has no such
-coupling, by 0.02 m (docs/simulator.md, "Stub vs SITL: one mission")."""
+(straight segments, stops at every row) the real SITL left the line by up to 0.19 m
+(climbs shift it sideways), 0.07 m on 2026-12-22, following the setpoints' feed-forward,
+which the stub does not model (0.02 m: it lags the same on every axis; position-only,
+its ArduPilot vertical response leaves the climb as the SITL does, 0.17 against 0.18 m;
+docs/simulator.md, "Stub vs SITL: one mission" and "The vertical axis")."""
 
 
 @pytest.mark.parametrize("key", sorted({k for keys in BOUNDED.values() for k in keys}))

@@ -18,6 +18,7 @@ from sim.config import load_config
     ["--require-signing"], ["--autopilot", "inav"], ["--signing-key", "/nonexistent/key"],
     ["--without-param", "GUID_TIMEOUT"], ["--autopilot", "ardupilot", "--read-only-param",
                                           "GUID_TIMEOUX"],
+    ["--vertical-response", "3:0.5"], ["--vertical-response", "3:0.5:50"],
 ])
 def test_bad_arguments_are_one_line_and_exit_2(argv: list[str],
                                                capsys: pytest.CaptureFixture[str]) -> None:
@@ -74,11 +75,13 @@ def test_default_vehicle_is_the_real_one_and_ideal_turns_it_all_off(autopilot: s
     assert (got.hover.wander_m, got.hover.error_m, got.hover.noise_m) == (
         real.hover_wander_m, real.estimate_error_m, real.position_noise_m)
     assert got.response == real.response and got.response is not None
+    assert got.vertical_response == ((3.0, 0.5, 4.0) if autopilot == "ardupilot" else None)
     assert got.gps_early_s == (3.0 if autopilot == "ardupilot" else 0.0)
     assert _resolved("--autopilot", autopilot, "--like-real") == got, "a no-op alias"
     ideal = _resolved("--autopilot", autopilot, "--ideal")
     assert (ideal.hover.wander_m, ideal.hover.error_m, ideal.hover.noise_m) == (0.0, 0.0, 0.0)
     assert ideal.response is None and ideal.gps_early_s == 0.0
+    assert ideal.vertical_response is None
     assert ideal.camera and ideal.estimate_ready_s == got.estimate_ready_s == 5.0
 
 
@@ -86,6 +89,8 @@ def test_single_flags_override_the_defaults_and_ideal() -> None:
     got = _resolved("--ideal", "--hover-wander", "0.1", "--response", "3:0.7")
     assert got.hover.wander_m == 0.1 and got.hover.error_m == 0.0
     assert got.response == (3.0, 0.7)
+    assert _resolved("--autopilot", "px4", "--vertical-response", "3:0.5:2").vertical_response \
+        == (3.0, 0.5, 2.0)
     early = _resolved("--autopilot", "ardupilot", "--estimate-delay", "2")
     assert early.gps_early_s == 2.0, "GPS cannot be healthy before boot"
     assert _resolved("--autopilot", "ardupilot", "--estimate-delay", "41",
