@@ -316,9 +316,9 @@ def check_tolerances(path: MissionPath, vehicle: VehicleConfig) -> list[Finding]
                     f"in their worst direction than the vehicle's expected_hover_error_m "
                     f"{expected:.2f} m (rows {rows}{more}; tightest row {worst.row}: "
                     f"{worst.case}, use {worst.use:.2f}): expect them retaken or missing; "
-                    "plan-mission keeps each tolerance (the smallest margin) at "
-                    "hover_margin_m (default: this error) wherever the site allows and "
-                    "names the captures at risk in plan.json 'hover'")]
+                    "plan-mission keeps each capture's margins at hover_margin_m "
+                    "(default: this error) in the worst direction wherever the site allows "
+                    "and names the captures at risk in plan.json 'hover'")]
 
 
 MARGIN_ROUNDING_M = 1e-4

@@ -316,3 +316,28 @@ def capture_axis_margins_m(across_m: np.ndarray, up_m: np.ndarray, margins: dict
                                    np.asarray(distance_m) * p3 / worst_gsd])
     clear = np.asarray(margins["P1"]) + step_m
     return np.stack([across_m, up_m, depth, clear], axis=1)
+
+
+def capture_radius_m(axis_margins_m: np.ndarray) -> np.ndarray:
+    """(n,) m per pose: the largest error within its per-axis margins (n, 4) (along, up,
+    depth, clear: ``capture_axis_margins_m``) in every direction, mission/margins.py
+    ``CaptureMargins.radius_m`` over arrays: the least of the clearance and the distances
+    to the lines along / a + depth / b = 1 (a shift along an image axis and toward the
+    wall together). The planner keeps its hover margin on this measure, the one
+    check-mission and plan-mission warn by (``mission.checks.hover_risks``); the scalar
+    ``capture_tolerance_m`` is larger by the depth's share (about 2 % on the demo).
+
+    A candidate whose margin is <= 0 (it already breaks it) gets the smaller margin of
+    the pair, so broken candidates rank below every other and by how much they break.
+    """
+    along, up, depth, clear = np.asarray(axis_margins_m, dtype=float).reshape(-1, 4).T
+    return np.minimum.reduce([clear, _plane_distance_m(along, depth),
+                              _plane_distance_m(up, depth)])
+
+
+def _plane_distance_m(a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray:
+    """(n,) distance from the origin to the line x / a + y / b = 1 where both are > 0,
+    else the smaller of the two (<= 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        distance = 1.0 / np.hypot(1.0 / a_m, 1.0 / b_m)
+    return np.where((a_m > 0) & (b_m > 0), distance, np.minimum(a_m, b_m))

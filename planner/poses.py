@@ -80,10 +80,10 @@ class CandidateLattice:
     feasible_tolerance: float = 1e-9
     """Margins above minus this count as met (rounding at the boundary)."""
     margin_shortfall: float = 0.1
-    """With a hover margin: a cell whose best view keeps a capture tolerance short of it
-    by more than this share is split 2 x 2 when that brings every sub-view within this
-    share of it (a split costs three more images; a view 10 % short of a 0.2 m margin,
-    2 cm, is kept)."""
+    """With a hover margin: a cell whose best view holds an error short of it (its capture
+    radius, ``C.capture_radius_m``) by more than this share is split 2 x 2 when that
+    brings every sub-view within this share of it (a split costs three more images; a
+    view 10 % short of a 0.2 m margin, 2 cm, is kept)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,7 +145,8 @@ class PoseResult:
     rung: np.ndarray
     """(k,) per pose, the rung of the repair ladder that placed it (``RUNGS``)."""
     hover_margin_m: float = 0.0
-    """The capture tolerance every pose was to keep where any candidate allowed it."""
+    """The error every pose was to hold in its worst direction (``C.capture_radius_m``)
+    where any candidate allowed it."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -308,12 +309,13 @@ def _lattices(plane: Plane, targets: _Targets, camera: Camera, params: PlannerPa
 def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
            index: ClearanceIndex, camera: Camera, params: PlannerParams,
            tolerance_m: float, lattice: CandidateLattice, hover_m: float = 0.0):
-    """Choose per target; returns (chosen (t,) int or -1, cand data, margins, failures).
+    """Choose per target; returns (chosen (t,) int or -1, cand data, margins, spare).
 
-    With ``hover_m`` > 0 the candidates whose capture tolerance (``C.capture_tolerance_m``)
-    reaches it go first, cheapest first; a target none of them serves (P5) falls back to
-    the cheapest of the plain lattice's candidates and of the grown lattice's others
-    (``occlusion_tries`` each), taking the one with the largest tolerance."""
+    With ``hover_m`` > 0 the candidates whose per-axis margins hold an error of it in
+    every direction (their radius ``C.capture_radius_m``, ``spare`` (m,); zeros without
+    a hover margin) go first, cheapest first; a target none of them serves (P5) falls
+    back to the cheapest of the plain lattice's candidates and of the grown lattice's
+    others (``occlusion_tries`` each), taking the one with the largest radius."""
     n_t = len(targets.centre_uv)
     pos, owner, dist, tilted, plain = _lattices(plane, targets, camera, params, lattice,
                                                 hover_m)
@@ -328,9 +330,10 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
     margins["P1"] = C.p1_clearance_margin(index, grid, pos, params.clearance_m + grid.step_m)
     margins["P2"] = C.p2_view_angle_margin(pos, g[owner], plane.normal,
                                            params.max_view_angle_rad, yaw, given)
-    margins["P7"] = C.p7_cell_margin(pos, yaw, cell_corners(plane, targets.centre_uv,
-                                                            targets.half)[owner],
-                                     plane.normal, camera, given)
+    across, up = C.p7_axis_margins(pos, yaw, cell_corners(plane, targets.centre_uv,
+                                                          targets.half)[owner],
+                                   plane.normal, camera, given)
+    margins["P7"] = np.minimum(across, up)  # C.p7_cell_margin
     bc, bh = sample_bounds(samples, targets.ptr, targets.members, targets.centre_uv,
                            targets.half)
     corners = cell_corners(plane, bc, bh)[owner].reshape(-1, 3)
@@ -351,8 +354,9 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
     # a hover margin, those that keep it before all others
     steady = np.ones(m, dtype=bool)
     spare = np.zeros(m)
-    if hover_m > 0:
-        spare = C.capture_tolerance_m(margins["P7"], margins["P1"], grid.step_m)
+    if hover_m > 0:  # the worst-direction radius, as check-mission warns by
+        spare = C.capture_radius_m(C.capture_axis_margins_m(
+            across, up, margins, dist, grid.step_m, params.max_gsd_m, camera))
         steady = spare >= hover_m - lattice.feasible_tolerance
     order = np.lexsort((cost, tilted, ~cheap_ok, owner))
     p5 = _P5(grid, targets, plane.to_world(samples.uv_m), pos, margins["P5"],
@@ -365,7 +369,7 @@ def _place(plane: Plane, targets: _Targets, samples: PlaneSamples, grid: Grid,
                                           lattice.occlusion_tries)
                                    for group in (plain, ~plain & ~steady)])
         _most_spare(fallback, owner, chosen, spare, p5)
-    return chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins
+    return chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins, spare
 
 
 @dataclass(frozen=True, slots=True)
@@ -534,9 +538,9 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
                  position_tolerance_m: float,
                  lattice: CandidateLattice = CandidateLattice(),
                  hover_margin_m: float = 0.0) -> PoseResult:
-    """Pick the cheapest feasible pose for every cell, among those that keep a capture
-    tolerance of ``hover_margin_m`` where any does; climb the repair ladder (``RUNGS``)
-    for the rest and report what still fails."""
+    """Pick the cheapest feasible pose for every cell, among those whose per-axis margins
+    hold an error of ``hover_margin_m`` in every direction where any does; climb the
+    repair ladder (``RUNGS``) for the rest and report what still fails."""
     n = len(cells)
     zeros = np.zeros(n, dtype=np.int64)
     targets = _Targets(cells.centre_uv_m, cells.half_m, cells.ptr, cells.members,
@@ -568,7 +572,7 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
     for round_index in range(rounds):
         if len(targets.centre_uv) == 0:
             break
-        chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins = _place(
+        chosen, pos, owner, dist, yaw, pitch, wanted, tilted, cost, margins, spare = _place(
             plane, targets, samples, grid, index, camera, params, position_tolerance_m,
             lattice, hover_margin_m)
         place = (pos, dist, yaw, pitch, cost, margins)
@@ -576,7 +580,7 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
         ok = chosen >= 0
         splits: list[tuple] = []
         if hover_margin_m > 0 and round_index < rounds - 1:
-            splits, evaluated = _split_for_margin(plane, targets, chosen, margins, samples,
+            splits, evaluated = _split_for_margin(plane, targets, chosen, spare, samples,
                                                   grid, index, camera, params,
                                                   position_tolerance_m, lattice,
                                                   hover_margin_m)
@@ -649,7 +653,7 @@ def choose_poses(plane: Plane, cells: Cells, samples: PlaneSamples, grid: Grid,
 
 
 def _split_for_margin(plane: Plane, targets: _Targets, chosen: np.ndarray,
-                      margins: dict[str, np.ndarray], samples: PlaneSamples, grid: Grid,
+                      spare_m: np.ndarray, samples: PlaneSamples, grid: Grid,
                       index: ClearanceIndex, camera: Camera, params: PlannerParams,
                       position_tolerance_m: float, lattice: CandidateLattice,
                       hover_m: float) -> tuple[list[tuple], int]:
@@ -661,8 +665,7 @@ def _split_for_margin(plane: Plane, targets: _Targets, chosen: np.ndarray,
     and how many candidates were evaluated (all sub-views are placed in one ``_place``
     call)."""
     placed = np.flatnonzero(chosen >= 0)
-    spare = C.capture_tolerance_m(margins["P7"][chosen[placed]],
-                                  margins["P1"][chosen[placed]], grid.step_m)
+    spare = spare_m[chosen[placed]]
     enough = hover_m * (1 - lattice.margin_shortfall)
     sub_half = targets.half[placed] / np.array([2 - params.overlap_x, 2 - params.overlap_y])
     reach = np.array([math.tan(camera.hfov_rad / 2), math.tan(camera.vfov_rad / 2)])
@@ -683,11 +686,10 @@ def _split_for_margin(plane: Plane, targets: _Targets, chosen: np.ndarray,
         return [], 0
     subs = trial.targets()
     parent = np.array(parent)
-    sub_chosen, pos, owner, dist, yaw, pitch, _, _, cost, sub_margins = _place(
+    sub_chosen, pos, owner, dist, yaw, pitch, _, _, cost, sub_margins, radius = _place(
         plane, subs, samples, grid, index, camera, params, position_tolerance_m, lattice,
         hover_m)
-    sub_spare = np.where(sub_chosen >= 0, C.capture_tolerance_m(
-        sub_margins["P7"][sub_chosen], sub_margins["P1"][sub_chosen], grid.step_m), -np.inf)
+    sub_spare = np.where(sub_chosen >= 0, radius[sub_chosen], -np.inf)
     out = []
     for t, single in zip(placed[short], spare[short], strict=True):
         mine = np.flatnonzero(parent == t)
@@ -700,8 +702,9 @@ def _split_for_margin(plane: Plane, targets: _Targets, chosen: np.ndarray,
                        np.zeros(0, np.int64), subs.cell[keep], subs.origin[keep],
                        subs.splits[keep], subs.recuts[keep])
         fix = Fix(int(targets.cell[t]), "split 2x2",
-                  f"for the hover margin {hover_m:.3g} m: the best single view keeps "
-                  f"{single:.3f} m, its {len(mine)} sub-views at least {worst:.3f} m")
+                  f"for the hover margin {hover_m:.3g} m: the best single view holds "
+                  f"{single:.3f} m in its worst direction, its {len(mine)} sub-views at "
+                  f"least {worst:.3f} m")
         out.append((t, sub, sub_chosen[keep], (pos, dist, yaw, pitch, cost, sub_margins),
                     fix))
     return out, len(pos)

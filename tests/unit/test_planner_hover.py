@@ -14,15 +14,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mission.cloud import read_cloud
 from mission.config import load_camera, load_mission_config, load_planner_params
 from mission.errors import ConfigError
+from mission.margins import CaptureMargins
 from mission.path import read_path_csv
 from planner import constraints as C
 from planner.cli import main
-from planner.pipeline import hover_margin_m
+from planner.output import capture_margins_m
+from planner.pipeline import hover_margin_m, plan_mission
 from planner.plane import Plane
 from planner.poses import SQUARE, CandidateLattice, _candidates, _Targets
 from planner.report import _tolerance_text
+from tests.scenes import wall_config, wall_scene
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -47,6 +51,47 @@ def test_tolerance_is_the_smaller_of_p7_and_the_clearance_left() -> None:
     P7 0.10 m with P1 0.40 m -> 0.10."""
     got = C.capture_tolerance_m(np.array([0.30, 0.10]), np.array([0.05, 0.40]), 0.20)
     assert got == pytest.approx([0.25, 0.10])
+
+
+def test_radius_is_the_worst_direction_of_the_per_axis_margins() -> None:
+    """capture_radius_m is CaptureMargins.radius_m over arrays (along, up, depth, clear):
+    along 0.3 with depth 0.4 holds 1 / hypot(1 / 0.3, 1 / 0.4) = 0.12 / 0.5 = 0.24 m (up
+    0.6 with it 0.333 m); the same with up 0.3 binding; clearance 0.25 m below both
+    pairs; the demo's full cell at 6.5 m (up 0.2008 m, depth 0.999 m: the footprint's
+    shrinking, 0.2008 / tan(vfov / 2)) 0.1969 m, though its tolerance is 0.2008 m. A
+    margin <= 0 gives the pair's smaller one: broken candidates rank below all others."""
+    rows = np.array([[0.3, 0.6, 0.4, 1.0], [0.6, 0.3, 0.4, 1.0], [0.8, 0.9, 3.0, 0.25],
+                     [0.2679, 0.2008, 0.999, 0.6464]])
+    got = C.capture_radius_m(rows)
+    assert got == pytest.approx([0.24, 0.24, 0.25, 0.19686], abs=1e-5)
+    assert got == pytest.approx([CaptureMargins(*row).radius_m() for row in rows], rel=1e-12)
+    broken = C.capture_radius_m(np.array([[-0.05, 0.3, 1.0, 0.5], [0.3, 0.2, -0.1, 0.5],
+                                          [0.3, 0.2, 1.0, -0.02]]))
+    assert broken == pytest.approx([-0.05, -0.1, -0.02])
+
+
+def test_the_planner_keeps_the_margin_in_the_worst_direction(tmp_path) -> None:
+    """A clear wall (16 cells cut for 5.5 m) with max_distance_m 7.5 m: for a 0.36 m
+    hover margin every pose holds 0.36 m in its worst direction (the capture radius, as
+    check-mission judges it; ranked by the scalar tolerance the planner took poses of
+    tolerance 0.374 m holding only 0.353 m). For 0.38 m no candidate holds it (the
+    radius peaks at 0.370 m, where the resolution's depth margin shrinks faster than the
+    image margins grow): each cell takes its largest radius, 0.370 m (the tolerance's
+    ranking: 0.362 m)."""
+    scene = wall_scene(seed=4)
+    points = None
+    for hover, best in ((0.36, None), (0.38, 0.3699)):
+        config = load_mission_config(wall_config(tmp_path / str(hover), scene,
+                                                 hover_margin_m=hover, max_distance_m=7.5))
+        if points is None:
+            points = read_cloud(config.cloud_path, config.cloud)
+        plan = plan_mission(points, config)
+        assert len(plan.poses.poses) == 16 and not plan.poses.rejected
+        radius = [CaptureMargins(*row).radius_m() for row in capture_margins_m(plan)]
+        if best is None:
+            assert min(radius) >= hover - 1e-9, min(radius)
+        else:
+            assert min(radius) == pytest.approx(best, abs=1e-4)
 
 
 def test_grown_view_sets_the_distance_where_the_image_holds_the_margin() -> None:
@@ -141,8 +186,10 @@ def test_demo_captures_keep_the_hover_error_or_are_named(demo: tuple[Path, str])
     the margin 10 of 32 were below, the tightest 0.09 m), and plan.json's
     ``hover.below`` names every capture a 0.2 m error in its worst direction puts beyond
     its margins (pose, path row, tolerance, radius, use), as check-mission judges
-    path.csv: those 7 and 14 more whose vertical margin of 0.2001-0.201 m holds, with
-    the footprint's shrinking toward the wall, only 0.196-0.197 m (use 1.016-1.021)."""
+    path.csv: those 7 and 14 more whose vertical margin of 0.2008 m holds, with the
+    footprint's shrinking toward the wall, only 0.197 m (use 1.016; no view of those
+    full cells within max_distance_m holds more, and the planner's ranking is that
+    radius, so it takes their best)."""
     out, err = demo
     doc = json.loads((out / "plan.json").read_text())
     path = read_path_csv(out / "path.csv")
