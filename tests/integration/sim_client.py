@@ -24,6 +24,9 @@ MASK_POS_YAW = 2552
 EVENT_TYPES = frozenset({"COMMAND_ACK", "STATUSTEXT", "CAMERA_IMAGE_CAPTURED", "CAMERA_FEEDBACK",
                          "PARAM_VALUE", "MISSION_COUNT", "MISSION_ACK", "AUTOPILOT_VERSION"})
 """Messages worth keeping while waiting for another; streamed telemetry is not kept."""
+RESTAMPED_TYPES = frozenset({"CAMERA_IMAGE_CAPTURED"})
+"""Messages whose time_boot_ms is an event's time, not when they were sent (a resent
+confirmation carries the shot's): not a reading of the vehicle's clock."""
 
 
 class Gcs:
@@ -45,6 +48,8 @@ class Gcs:
         self.heartbeat_gcs_thread: threading.Thread | None = None
         self._closed = threading.Event()
         self.backlog: deque = deque(maxlen=300)
+        self.vehicle_s = 0.0
+        """The newest time_boot_ms seen, in seconds: the vehicle's clock as far as we know."""
 
     def close(self) -> None:
         """Stop streaming and close the socket."""
@@ -59,11 +64,15 @@ class Gcs:
         return sim_s / self.speedup
 
     def recv(self, types: list[str] | str | None, timeout_s: float,
-             cond: Callable[[object], bool] | None = None):
+             cond: Callable[[object], bool] | None = None, sim_timeout_s: float | None = None):
         """Next message of `types` (matching `cond`) within timeout_s wall seconds.
 
         Messages that do not match are kept in a short backlog, so a message that arrives
-        while waiting for another one (an ack before its STATUSTEXT) is not lost.
+        while waiting for another one (an ack before its STATUSTEXT) is not lost. With
+        `sim_timeout_s` the wait ends instead once a message stamped that many vehicle
+        seconds after the newest stamp seen so far has arrived (timeout_s is then only the
+        backstop for a silent vehicle): a starved host delays the answer and the stamps
+        alike, and the simulator answers what it read before it sends later telemetry.
         """
         wanted = {types} if isinstance(types, str) else set(types) if types else None
 
@@ -75,6 +84,7 @@ class Gcs:
                 del self.backlog[i]
                 return msg
         deadline = time.monotonic() + timeout_s
+        sim_deadline_s = None if sim_timeout_s is None else self.vehicle_s + sim_timeout_s
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -82,12 +92,17 @@ class Gcs:
             msg = self.m.recv_match(blocking=True, timeout=min(left, 0.2))
             if msg is None or msg.get_type() == "BAD_DATA":
                 continue
+            stamp_ms = getattr(msg, "time_boot_ms", None)
+            if stamp_ms is not None and msg.get_type() not in RESTAMPED_TYPES:
+                self.vehicle_s = max(self.vehicle_s, stamp_ms / 1000.0)
             if msg.get_type() == "STATUSTEXT":
                 self.statustexts.append(msg.text)
             if ok(msg):
                 return msg
             if msg.get_type() in EVENT_TYPES:
                 self.backlog.append(msg)
+            if sim_deadline_s is not None and self.vehicle_s >= sim_deadline_s:
+                return None
 
     def saw_text(self, fragment: str, timeout_s: float) -> bool:
         """A STATUSTEXT containing `fragment` arrived already or arrives within timeout_s."""
@@ -95,6 +110,13 @@ class Gcs:
             return True
         return self.recv("STATUSTEXT", timeout_s,
                          lambda m: fragment.lower() in m.text.lower()) is not None
+
+    def wait_until_vehicle_s(self, t_s: float, timeout_s: float = 20.0) -> bool:
+        """Until a message stamped at vehicle time `t_s` or later has arrived (the vehicle's
+        clock as it sends it); False if the vehicle went silent for timeout_s wall seconds."""
+        self.recv(None, timeout_s, lambda m: self.vehicle_s >= t_s
+                  and m.get_type() not in EVENT_TYPES)
+        return self.vehicle_s >= t_s
 
     def wait_heartbeat(self, timeout_s: float = 10.0):
         """The autopilot's heartbeat (compid 1); targets it afterwards."""

@@ -152,14 +152,20 @@ def test_camera_sequence_numbers_never_take_a_second_photo(tmp_path: Path) -> No
         assert cam_hb is not None and cam_hb.type == M.MAV_TYPE_CAMERA
         indices = []
         for seq in (1, 2, 2, 3):
-            ack = gcs.command_ack(M.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, seq,
-                                  target_component=100)
+            # the answers within 2 vehicle s (20 wall s only if the vehicle goes silent)
+            gcs.command(M.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, seq, target_component=100)
+            ack = gcs.recv("COMMAND_ACK", 20.0, sim_timeout_s=2.0,
+                           cond=lambda m: m.command == M.MAV_CMD_IMAGE_START_CAPTURE)
+            assert ack is not None, "no ack within 2 vehicle s"
             assert ack.result == M.MAV_RESULT_ACCEPTED and ack.get_srcComponent() == 100
-            img = gcs.recv("CAMERA_IMAGE_CAPTURED", 2.0)
+            img = gcs.recv("CAMERA_IMAGE_CAPTURED", 20.0, sim_timeout_s=2.0)
             assert img is not None and img.get_srcComponent() == 100 and img.capture_result == 1
             assert img.lat == pytest.approx(495938000, abs=2) and img.relative_alt == 0
             indices.append(img.image_index)
-            time.sleep(gcs.wall_s(2.5))  # beyond the command de-duplication window
+            # beyond the simulator's 2 s command de-duplication window, on its clock: it
+            # stamps a command when it reads it, at or before the shot, and reads the next
+            # one after a message stamped 2.5 s past the shot
+            assert gcs.wait_until_vehicle_s(img.time_boot_ms / 1000.0 + 2.5)
         assert indices == [0, 1, 1, 2]
     captures = [r for r in read_jsonl(log) if r["kind"] == "capture"]
     assert [c["seq"] for c in captures] == [1, 2, 3]
