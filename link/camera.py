@@ -60,6 +60,7 @@ class Confirmation:
     attempts: int  # triggers it took (1 = first time)
     source: str  # which message confirmed it
     sequence: int  # the trigger's sequence number (p4 / p7)
+    shot_time_s: float | None = None  # vehicle clock at the shot, where the camera said
 
 
 @dataclass(frozen=True, slots=True)
@@ -273,11 +274,11 @@ class CameraClient:
         with self._cond:
             return len(self._confirmed)
 
-    def _done(self, pending: _Pending, index: int, source: str, attempt: int
-              ) -> Confirmation:
+    def _done(self, pending: _Pending, index: int, source: str, attempt: int,
+              shot_time_s: float | None = None) -> Confirmation:
         self._pending = None
         return Confirmation(image_index=index, time_s=self._clock.now_s(), attempts=attempt,
-                            source=source, sequence=pending.sequence)
+                            source=source, sequence=pending.sequence, shot_time_s=shot_time_s)
 
     def capture(self, key: object = None, poll: Callable[[], None] | None = None
                 ) -> Confirmation | Missing:
@@ -323,7 +324,8 @@ class CameraClient:
             deadline = self._clock.deadline(self.timeout_s)
             event = self._wait(mark, pending.count_before, deadline.expired)
             if event is not None and event.ok:
-                return self._done(pending, event.index, event.source, attempt)
+                return self._done(pending, event.index, event.source, attempt,
+                                  event.time_boot_s)
             if event is not None:
                 pending.failed = True
                 reasons.append(f"camera reported image {event.index} failed")
@@ -352,7 +354,8 @@ class CameraClient:
         settle = self._clock.deadline(max(0.0, pending.settle_s - self._clock.now_s()))
         event = self._wait(mark, pending.count_before, settle.expired, success_only=True)
         if event is not None:
-            return self._done(pending, event.index, event.source, attempt)
+            return self._done(pending, event.index, event.source, attempt,
+                                  event.time_boot_s)
         count_after = self.discover() if self.counts else None
         step = next_step(Settled(pending.failed, pending.count_before, count_after))
         if step is Next.TAKEN:
@@ -366,7 +369,7 @@ class CameraClient:
             return None
         found = self._request_lost(pending, mark)  # can't count: ask for the image itself
         return None if found is None else self._done(pending, found.index, found.source,
-                                                     attempt)
+                                                     attempt, found.time_boot_s)
 
     def _fetch(self, pending: _Pending, attempt: int, mark: int) -> Confirmation:
         """The camera counted this capture's image: ask for its confirmation (pose, time);
@@ -375,7 +378,8 @@ class CameraClient:
         found = self._request_lost(pending, mark)
         self.recovered += 1
         if found is not None:
-            return self._done(pending, found.index, found.source, attempt)
+            return self._done(pending, found.index, found.source, attempt,
+                              found.time_boot_s)
         return self._done(pending, pending.count_before + self._first_index(),
                           "camera_capture_status", attempt)
 

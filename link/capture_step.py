@@ -5,9 +5,9 @@ window (``link.capture_policy``) picks the best moment: the smallest measured er
 speed within the row's tolerance (or its per-axis margins: the error's components in the
 planned camera's axes, ``mission.frames.view_offset``, each against its own). The camera
 is triggered there and its confirmation awaited (``link.camera``). The capture is logged
-with the pose the vehicle reported at the trigger, or recorded missing with a ``Miss``: a
-``MissReason`` and the numbers its one line for people is made from (no failure reason
-is a free string here).
+with the pose the vehicle reported at the chosen moment, carried on to the shot's time
+(``pose_at_shot``), or recorded missing with a ``Miss``: a ``MissReason`` and the numbers
+its one line for people is made from (no failure reason is a free string here).
 """
 
 from __future__ import annotations
@@ -34,6 +34,42 @@ def pose_dict(pose: CloudPose | None) -> dict | None:
         return None
     return {"x_m": round(pose.x_m, 4), "y_m": round(pose.y_m, 4), "z_m": round(pose.z_m, 4),
             "yaw_rad": round(pose.yaw_rad, 5)}
+
+
+SHOT_EXTRAPOLATION_MAX_S = 1.0
+"""Longest span (vehicle s) a reported pose is carried on to the shot's time; further
+from every report, the confirmation is not of this moment's shot and the pose is kept."""
+
+
+def pose_at_shot(chosen: VehicleState, latest: VehicleState,
+                 shot_time_s: float | None) -> NedSetpoint:
+    """The vehicle's pose when the camera took the photograph.
+
+    Of the two reports at hand, the one at the chosen moment and the latest when the
+    confirmation came, the one nearer the shot's time, carried on to it at its own
+    velocity. The trigger's round trip lies between the moment chosen and the shot:
+    0.04 vehicle s at 20x on a quiet host, 0.1-0.5 s on a loaded one, and at the 3-6 cm/s
+    of a vehicle still settling into its hover the chosen moment's pose was then up to
+    12 mm (3 px at 3.8 mm/px) from the photograph's; the mosaic, placed by these poses,
+    moved with it. The chosen moment's pose as it is without a shot time (CAMERA_FEEDBACK,
+    an image known by the camera's count).
+    """
+    assert chosen.pose is not None
+    if shot_time_s is None or not math.isfinite(shot_time_s):
+        return chosen.pose
+    reports = [r for r in (chosen, latest) if r.pose is not None and r.position_time_s
+               is not None and r.velocity_m_s is not None
+               and abs(shot_time_s - r.position_time_s) <= SHOT_EXTRAPOLATION_MAX_S]
+    if not reports:
+        return chosen.pose
+    near = min(reports, key=lambda r: abs(shot_time_s - r.position_time_s))  # type: ignore[operator]
+    assert near.pose is not None and near.position_time_s is not None
+    assert near.velocity_m_s is not None
+    dt_s = shot_time_s - near.position_time_s
+    vn, ve, vd = near.velocity_m_s
+    p = near.pose
+    return NedSetpoint(p.north_m + vn * dt_s, p.east_m + ve * dt_s, p.down_m + vd * dt_s,
+                       p.yaw_rad)
 
 
 def row_pose(row: PathRow) -> CloudPose:
@@ -232,7 +268,8 @@ class CaptureStep:
                                                    sequence=result.sequence))
             return
         planned = row_pose(row)
-        actual = self.alignment.to_cloud(state.pose)
+        actual = self.alignment.to_cloud(pose_at_shot(state, s.telemetry.state(),
+                                                      result.shot_time_s))
         pos_err, yaw_err = pose_errors(planned, actual)
         record = CaptureRecord(index=k, row=row_index, planned=planned, actual=actual,
                                position_error_m=pos_err, yaw_error_rad=yaw_err,

@@ -8,7 +8,7 @@ import pytest
 
 from link import wire
 from link.capture_policy import CapturePolicy, Chooser, Sample
-from link.capture_step import Miss, View, pose_errors, sample_of, window_miss
+from link.capture_step import Miss, View, pose_at_shot, pose_errors, sample_of, window_miss
 from link.results import MissingCapture, MissReason
 from link.sequencer import (
     AfterOutage,
@@ -162,3 +162,26 @@ def test_the_sample_offset_is_in_the_planned_cameras_axes() -> None:
     chooser = Chooser(policy, 0.0)
     chooser.offer(Sample(1.0, 0.31, 0.0, 0.0, offset=ViewOffset(0.0, 0.25, 0.1)))
     assert window_miss(chooser).text().endswith("best 0.31 m, 135 % of its per-axis margins")
+
+
+def test_the_logged_pose_is_the_report_nearest_the_shot_carried_on_to_it():
+    # chosen at 22.594 s moving 5 cm/s north and 1 cm/s up; the camera shot at 22.761 s
+    # (a loaded host's round trip); the latest report, at 23.0 s, is further from it
+    chosen = VehicleState(pose=NedSetpoint(1.0, 2.0, -5.0, 0.3), position_time_s=22.594,
+                          velocity_m_s=(0.05, 0.0, -0.01))
+    latest = VehicleState(pose=NedSetpoint(1.02, 2.0, -5.004, 0.3), position_time_s=23.0,
+                          velocity_m_s=(0.04, 0.0, 0.0))
+    moved = pose_at_shot(chosen, latest, 22.761)  # 8.35 mm north, 1.67 mm up
+    assert moved.north_m == pytest.approx(1.00835, abs=1e-9)
+    assert moved.east_m == 2.0 and moved.yaw_rad == 0.3
+    assert moved.down_m == pytest.approx(-5.00167, abs=1e-9)
+    # shot at 22.95 s: the latest report is nearer, carried back 0.05 s
+    back = pose_at_shot(chosen, latest, 22.95)
+    assert back.north_m == pytest.approx(1.018, abs=1e-9) and back.down_m == -5.004
+    # no shot time (CAMERA_FEEDBACK, the count's word), no velocity, or a confirmation
+    # more than 1 s from every report (not this moment's shot): the chosen pose as it is
+    assert pose_at_shot(chosen, latest, None) == chosen.pose
+    assert pose_at_shot(chosen, latest, math.nan) == chosen.pose
+    assert pose_at_shot(chosen, latest, 24.5) == chosen.pose
+    still = VehicleState(pose=chosen.pose, position_time_s=22.594)
+    assert pose_at_shot(still, still, 22.7) == chosen.pose
