@@ -7,11 +7,19 @@ the vehicle is too busy for (TEMPORARILY_REJECTED) is retried after a growing pa
 DENIED, UNSUPPORTED and FAILED are final. IN_PROGRESS extends the wait. Every wait is
 on the vehicle's clock. Unused parameters are 0, never NaN: ArduPilot's SITL traps
 floating-point exceptions.
+
+A try is over when its time is up on the vehicle's clock *and* the vehicle has since
+said a later time (an ack it sent before would have come first), or, silent, after
+``STALL_WALL_S`` more of wall time. The clock estimate runs on while a loaded host
+starves the vehicle or this client: at 20x a 0.5 s try is 25 ms of wall time, and
+with tries ending on the estimate alone, 9 of 1,500 commands needed more than 6 tries
+on a 20 %-loss link beside busy loops, one 17 (0.2 % expected from the loss alone).
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 
 from link import wire
@@ -20,6 +28,9 @@ from link.telemetry import VehicleClockEstimate
 Params = tuple[float, float, float, float, float, float, float]
 # After IN_PROGRESS, wait this many times the normal ack timeout (MAVSDK: 0.5 s -> 3 s).
 _IN_PROGRESS_FACTOR = 6.0
+STALL_WALL_S = 0.1
+"""Wall seconds a try outlasts its deadline while the vehicle has said no later time (a
+silent vehicle, or a host stall: as sim-vehicle's HOST_STALL_WALL_S)."""
 _IN_PROGRESS_ROUNDS = 5.0
 """IN_PROGRESS acks extend the wait for the final answer to at most this many times
 ``timeout_s * _IN_PROGRESS_FACTOR`` in all (a vehicle repeating IN_PROGRESS for ever
@@ -78,6 +89,7 @@ class Commander:
     def _take_ack(self, command: wire.Command, component_id: int, timeout_s: float,
                   poll: Callable[[], None] | None = None) -> wire.CommandAck | None:
         deadline = self._clock.deadline(timeout_s)
+        expired_wall_s: float | None = None
         while True:
             with self._cond:
                 for i, ack in enumerate(self._acks):
@@ -86,9 +98,14 @@ class Commander:
                         del self._acks[i]
                         return ack
                 if deadline.expired():
-                    return None
-                self._cond.wait(timeout=min(0.02, max(0.001, self._clock.wall_for(
-                    deadline.remaining_s()))))
+                    if self._clock.heard_s >= deadline.at_s:
+                        return None  # the vehicle has moved on past it: no answer came
+                    wall_s = time.monotonic()
+                    expired_wall_s = wall_s if expired_wall_s is None else expired_wall_s
+                    if wall_s - expired_wall_s >= STALL_WALL_S:
+                        return None
+                self._cond.wait(timeout=0.01 if expired_wall_s is not None else min(
+                    0.02, max(0.001, self._clock.wall_for(deadline.remaining_s()))))
             if poll is not None:
                 poll()  # outside the lock: it may raise to end the wait
 

@@ -90,6 +90,7 @@ class VehicleClockEstimate:
         self._last_s = 0.0
         self._settled = False
         self._refreshed_s = -float("inf")  # wall s of the last full offset pass
+        self._heard_s = -float("inf")  # the latest time the vehicle itself has said
 
     def sample(self, time_boot_s: float, wall_s: float | None = None) -> None:
         """Record that the vehicle said ``time_boot_s`` (received at ``wall_s``)."""
@@ -99,7 +100,9 @@ class VehicleClockEstimate:
                 self._samples.clear()  # the vehicle rebooted
                 self._last_s = 0.0
                 self._refreshed_s = -float("inf")
+                self._heard_s = -float("inf")
             self._samples.append((wall_s, time_boot_s))
+            self._heard_s = max(self._heard_s, time_boot_s)
             while self._samples and wall_s - self._samples[0][0] > _CLOCK_WINDOW_S:
                 self._samples.popleft()
             if self._offset_s is None:
@@ -127,6 +130,12 @@ class VehicleClockEstimate:
     def known(self) -> bool:
         """Whether the vehicle has sent its clock yet."""
         return self._offset_s is not None
+
+    @property
+    def heard_s(self) -> float:
+        """The latest time the vehicle has sent (-inf before): unlike ``now_s``, never
+        ahead of what it did, however long this host or the vehicle's was starved."""
+        return self._heard_s
 
     @property
     def settled(self) -> bool:
