@@ -20,7 +20,8 @@ geofence_margin_m: 0.5        # beyond the flight volume
 heartbeat_timeout_s: 1.5      # vehicle silent this long: link lost
 link_loss_abort_s: 30.0       # lost this long: the vehicle has landed itself; give up
 command_timeout_s: 0.5        # as MAVSDK: 0.5 s per try
-command_retries: 5            # 6 tries: at 20 % loss each way an ack is lost 0.2 % of the time
+command_retries: 10           # 11 tries: at 20 % loss each way a round trip fails 36 %, all 11
+                              # 1.3e-5 a command, 0.05 % a flight of ~35 (6 tries: 0.2 %, 7 %)
 connect_timeout_s: 30.0
 arm_timeout_s: 60.0           # position estimate can take a while after boot
 origin_m: null                # null: below the first row by takeoff_height_m
