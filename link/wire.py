@@ -44,6 +44,11 @@ GIMBAL_COMPONENT_IDS = frozenset({_mav.MAV_COMP_ID_GIMBAL, *range(_mav.MAV_COMP_
                                                                    _mav.MAV_COMP_ID_GIMBAL6 + 1)})
 _READ_POLL_S = 0.05  # the reader thread wakes this often to notice close() (not UDP)
 _TLOG_FLUSH_S = 0.5
+UDP_RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+"""Asked-for receive buffer of a UDP link (the kernel caps it at net.core.rmem_max). The
+default 208 KiB holds about a hundred small datagrams on loopback; a client starved
+for 0.1 s at 20x lost acks and confirmations there (732 datagrams dropped at receive
+buffers in one dry run beside 10 busy loops), as if the link itself were lossy."""
 _TLOG_STAMP = struct.Struct(">Q")  # a tlog record: microseconds, big-endian, then the frame
 
 
@@ -681,6 +686,8 @@ class Wire:
         self._udp = isinstance(self._conn, mavutil.mavudp)
         if self._udp:
             self._conn.recv = self._recv_datagram
+            self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF,
+                                       UDP_RECEIVE_BUFFER_BYTES)
         self._reader = threading.Thread(target=self._read_loop, name="mavlink-reader",
                                         daemon=True)
 

@@ -21,6 +21,8 @@ import numpy as np
 from sim.autopilot import Window
 
 MAX_PEERS = 8
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+"""Asked-for receive buffer of the socket (the kernel caps it at net.core.rmem_max)."""
 Address = tuple[str, int]
 
 
@@ -77,6 +79,9 @@ class UdpTransport:
         self.rng = rng
         self.now_s = now_s
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # a starved loop's default 208 KiB buffer overflows at 100x setpoints: lost as if
+        # on the link (the kernel caps the size at net.core.rmem_max)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         self.peers: list[Address] = []
         try:
             if spec.mode == "udpin":
