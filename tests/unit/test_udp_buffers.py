@@ -2,7 +2,7 @@
 
 The default (208 KiB, about a hundred small datagrams on loopback) overflowed while a
 loaded host starved a process at 20x: acks and confirmations were dropped by the kernel
-as if the link were lossy (732 datagrams in one dry run beside 10 busy loops, 0 after).
+as if the link were lossy (732 datagrams in one dry run beside 10 busy loops).
 """
 
 from __future__ import annotations
