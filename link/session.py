@@ -120,6 +120,18 @@ def control_lost(flavour: Flavour, custom_mode: int | None,
                                   "pilot took over)")
 
 
+def disarmed_in_control(seen_armed: bool, armed: bool) -> Abort | None:
+    """What to raise when a vehicle seen armed under our control shows disarmed (None:
+    nothing to say). A kill switch, a crash detector or a pilot's forced disarm leaves
+    the mode as it was (PX4 stays in OFFBOARD, ArduPilot in GUIDED), so the mode watch
+    would not see it, and the flight would go on commanding a vehicle on the ground.
+    ``seen_armed``: before the heartbeat first shows the arming, disarmed means nothing."""
+    if seen_armed and not armed:
+        return Abort(Outcome.REFUSED, "the vehicle disarmed during the flight (its kill "
+                                      "switch, a crash detector or a pilot)")
+    return None
+
+
 class Session:
     """The link to one vehicle and the handles to it, for one run of ``fly-mission``."""
 
@@ -148,6 +160,7 @@ class Session:
         self.flight_start_s: float | None = None
         self.check_battery = False
         self.in_control = False  # we expect the vehicle in its control mode
+        self._armed_in_control = False  # seen armed since in_control was last set
         self.vehicle_left = "on the ground"
         self.texts: list[str] = []
         self._next_progress_wall_s = 0.0
@@ -346,6 +359,10 @@ class Session:
                                  lambda: self.telemetry.recent_gap_s(LINK_HICCUP_WINDOW_S))
             if error is not None:
                 raise error
+            error = disarmed_in_control(self._armed_in_control, state.armed)
+            if error is not None:
+                raise error
+        self._armed_in_control = self.in_control and (self._armed_in_control or state.armed)
         now = time.monotonic()
         if now >= self._next_progress_wall_s:
             self._next_progress_wall_s = now + PROGRESS_PERIOD_S

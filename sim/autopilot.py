@@ -82,6 +82,7 @@ class AutopilotTiming:
     estimate_ready_s: float = 5.0
     failsafe_land_after_s: float = 10.0
     gps_glitches: tuple[Window, ...] = ()
+    motor_stop_at_s: float | None = None  # the vehicle disarms itself then, in the air or not
     # Loss timeouts (COM_OF_LOSS_T, FS_GCS_TIMEOUT) never shorter than this many
     # simulated seconds. At a high speed-up 1 s of vehicle time is a few ms of host time,
     # and a host scheduling stall (GC, a busy core) is not something a real vehicle's link
@@ -107,6 +108,7 @@ class Autopilot(ABC):
         self._say = say
         self._event = event
         self.armed = False
+        self._motors_stopped = False  # --motor-stop-at has struck
         self.mode = "LOITER"
         self.behaviour = "idle"  # idle | hold | takeoff | land | rtl | track
         self.now_s = 0.0
@@ -254,6 +256,13 @@ class Autopilot(ABC):
         self.now_s = now_s
         self.battery_charge = battery_charge
         v = self.vehicle
+        stop_at = self.timing.motor_stop_at_s
+        if stop_at is not None and now_s >= stop_at and self.armed and not self._motors_stopped:
+            # a kill switch, a crash detector or a pilot's forced disarm: nothing the
+            # client asked for, and the mode stays what it was
+            self._motors_stopped = True
+            self.say(SEV_CRITICAL, "Emergency: motors stopped")
+            self._do_disarm("motor stop")
         ok = self.estimate_ok()
         if ok != self._estimate_was_ok:
             self._estimate_was_ok = ok

@@ -216,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="battery drains four times faster and its voltage sags")
     f.add_argument("--gps-glitch", type=_window, action="append", default=[],
                    metavar="START:DURATION", help="position estimate invalid; repeatable")
+    f.add_argument("--motor-stop-at", type=_non_negative, default=None, metavar="S",
+                   help="the vehicle disarms itself at S simulated seconds, in the air too "
+                        "(a kill switch, a crash detector); its mode stays as it was")
     gm = p.add_argument_group("gimbal (docs/simulator.md, \"Gimbal\")")
     gm.add_argument("--no-gimbal", action="store_true",
                     help="no gimbal: answer gimbal commands as the real autopilot without one "
@@ -284,6 +287,7 @@ def _options(args: argparse.Namespace):  # -> SimOptions (import kept lazy for -
         reject_commands=args.reject_commands, camera_fail=args.camera_fail,
         mission_capacity=max(0, args.mission_capacity),
         battery_sag=args.battery_sag, gps_glitches=tuple(args.gps_glitch), signing_key=key,
+        motor_stop_at_s=args.motor_stop_at,
         require_signing=args.require_signing, gimbal=_gimbal(args),
         absent_params=_param_names(args.without_param, args.autopilot, limits),
         read_only_params=_param_names(args.read_only_param, args.autopilot, limits))

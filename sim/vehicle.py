@@ -67,6 +67,7 @@ class SimOptions:
     camera_fail: float = 0.0
     battery_sag: bool = False
     gps_glitches: tuple[Window, ...] = ()
+    motor_stop_at_s: float | None = None
     signing_key: bytes | None = None
     require_signing: bool = False
     gimbal: GimbalSpec = field(default_factory=GimbalSpec)
@@ -111,7 +112,7 @@ class Simulator:
                                  self.gimbal.params(), opts.absent_params,
                                  opts.read_only_params)
         timing = AutopilotTiming(opts.estimate_ready_s, opts.failsafe_land_after_s,
-                                 opts.gps_glitches,
+                                 opts.gps_glitches, opts.motor_stop_at_s,
                                  min_link_loss_s=opts.speedup * HOST_STALL_WALL_S)
         self.ap = make_autopilot(opts.flavour, self.vehicle, self.params, timing, self.say,
                                  self.event)

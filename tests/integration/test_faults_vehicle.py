@@ -92,3 +92,33 @@ def test_low_battery_stops_capturing_returns_to_start_and_lands(tmp_path: Path):
     assert math.hypot(last["north_m"], last["east_m"]) < 0.3, last
     assert_landed_disarmed(sim)
     assert min(r["battery_pct"] for r in states(sim)) < 95.0
+
+
+def test_motors_stopping_in_flight_end_the_flight_at_once(tmp_path: Path):
+    """The vehicle disarms itself in the air (sim-vehicle --motor-stop-at: a kill switch,
+    a crash detector) and its mode stays OFFBOARD, so the mode watch sees nothing: the
+    client must see the disarm, end the flight refused with one line, and stop commanding
+    (before this, a landed vehicle was "flown" on for 250 vehicle s to "never within the
+    tolerance" at every capture)."""
+    stop_at_s = 25.0
+    done, log_dir = fly(tmp_path, *dry(f"--sim-arg=--motor-stop-at={stop_at_s:g}", seed=1,
+                                       ideal=True))
+    assert done.returncode == 1, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert "the vehicle disarmed during the flight" in line, line
+    records = flight_records(log_dir)
+    end = records[-1]
+    assert end["event"] == "session_end" and end["outcome"] == "refused", end
+    sim = sim_log(log_dir)
+    stopped = [r for r in sim_events(sim, "armed") if r.get("reason") == "motor stop"]
+    assert stopped, "the fault was injected in the air"
+    modes = {s["mode"] for s in states(sim) if s["t_s"] >= stopped[0]["t_s"]}
+    assert modes == {"OFFBOARD"}, f"the mode stayed as it was: {modes}"
+    # no capture and no mode, arm or take-off command after it (3 vehicle s to notice)
+    later = [c for c in logged_captures(records) if c["time_s"] > stopped[0]["t_s"]]
+    assert not later, later
+    commands = [r for r in sim_events(sim, "command")
+                if r["t_s"] > stopped[0]["t_s"] + 3.0 and r["command"] in (176, 400, 22)]
+    assert not commands, commands
+    # the dry run stops the simulator when the client exits: within 2 vehicle s of it
+    assert states(sim)[-1]["t_s"] < stopped[0]["t_s"] + 2.0, "noticed at once"

@@ -67,3 +67,13 @@ def test_hold_without_a_hiccup_or_another_mode_is_a_refusal() -> None:
     assert isinstance(error, Abort) and "left GUIDED for RTL" in str(error)
     assert gap.asked == 0
     assert "for UNKNOWN(77)" in str(control_lost(ARDUPILOT, 77, gap))
+
+
+def test_a_disarm_under_control_ends_the_flight_once_it_was_seen_armed() -> None:
+    from link.session import disarmed_in_control
+
+    assert disarmed_in_control(seen_armed=False, armed=False) is None  # not shown armed yet
+    assert disarmed_in_control(seen_armed=True, armed=True) is None
+    error = disarmed_in_control(seen_armed=True, armed=False)
+    assert isinstance(error, Abort) and error.outcome is Outcome.REFUSED
+    assert "disarmed during the flight" in str(error)
