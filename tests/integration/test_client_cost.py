@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import json
 from pathlib import Path
 
 import pytest
@@ -77,6 +78,14 @@ def test_the_client_hears_only_the_streams_it_asks_for(tmp_path: Path) -> None:
             session.stop()
             session.close()
     per_s = {kind: n / span_s for kind, n in kinds.items()}
+    # the unused streams are asked to stop without a round trip each; the acks, read
+    # later in order, name the ones the vehicle would not stop (sim-vehicle streams only
+    # GLOBAL_POSITION_INT, VFR_HUD and GPS_RAW_INT of them, and refuses the rest)
+    records = [json.loads(line) for line in (tmp_path / "flight.jsonl").open()]
+    not_stopped = {r["stream"] for r in records if r["event"] == "stream_not_stopped"}
+    assert not_stopped == {"HIGHRES_IMU", "ATTITUDE_QUATERNION", "ODOMETRY", "ALTITUDE",
+                           "DISTANCE_SENSOR", "ATTITUDE_TARGET", "POSITION_TARGET",
+                           "SERVO_OUTPUT"}, not_stopped
     # asked for (link/telemetry.py STREAM_RATES_HZ): position and attitude at 10 Hz; PX4's
     # default of 30 Hz for the position and its unasked GLOBAL_POSITION_INT, VFR_HUD and
     # GPS_RAW_INT (turned off) would show here
