@@ -122,15 +122,6 @@ class Commander:
         self._link.send_command(component_id, command, values, 0)
         self.log.append((self._clock.now_s(), command, "sent"))
 
-    def take_acks(self, command: wire.Command, component_id: int) -> list[wire.CommandAck]:
-        """The acks of ``command`` from ``component_id`` heard and not yet taken, oldest
-        first (the answers to ``send_once``), removed from what ``send`` may match."""
-        with self._cond:
-            taken = [a for a in self._acks
-                     if a.command == int(command) and a.component_id == component_id]
-            self._acks = [a for a in self._acks if a not in taken]
-            return taken
-
     def send(self, command: wire.Command, values: Params, *,
              component_id: int = wire.AUTOPILOT_COMPONENT_ID, timeout_s: float | None = None,
              retries: int | None = None, retry_rejected: bool = True,

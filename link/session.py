@@ -154,7 +154,6 @@ class Session:
         self.gimbal = None  # link.gimbal.GimbalClient, once pre-flight found the one needed
         self.flavour: Flavour | None = None
         self.camera_components: tuple[int, ...] = ()
-        self._stops_sent: tuple[wire.Stream, ...] = ()  # unused streams asked to stop
         # the flight's state, as the actions and sequencers leave it
         self.airborne = False
         self.armed_by_us = False
@@ -219,7 +218,6 @@ class Session:
             self.log.event("no_vehicle_clock", note="no time_boot_ms received; timing on the "
                                                     "wall clock")
         self.pause(min(CAMERA_DISCOVERY_S, v.connect_timeout_s))
-        self._log_unstopped(beat.component_id)
         self._find_camera(beat)
 
     def _find_vehicle(self) -> wire.Heartbeat:
@@ -280,31 +278,12 @@ class Session:
             except LinkTimeout:
                 self.log.event("stream_unanswered", stream=stream.name)
         if self.flavour is autopilots.PX4:
-            # one try each, as before, but not one round trip each (at 100x 11 round
-            # trips were 1.3 s of the vehicle's clock): the acks are read after the
-            # camera discovery (``_log_unstopped``)
             for stream in UNUSED_STREAMS:
-                self.commander.send_once(wire.Command.SET_MESSAGE_INTERVAL,
-                                         params(int(stream), -1))
-            self._stops_sent = UNUSED_STREAMS
-
-    def _log_unstopped(self, component_id: int) -> None:
-        """Log the unused streams the vehicle did not stop. Its acks come in the order of
-        the requests (one vehicle, one link that keeps order), so with one ack each they
-        are named; otherwise how many were answered and refused."""
-        sent, self._stops_sent = self._stops_sent, ()
-        if not sent:
-            return
-        acks = self.commander.take_acks(wire.Command.SET_MESSAGE_INTERVAL, component_id)
-        refused = [a for a in acks if a.result is not wire.Result.ACCEPTED]
-        if len(acks) == len(sent):
-            for stream, ack in zip(sent, acks, strict=True):
-                if ack.result is not wire.Result.ACCEPTED:
-                    self.log.event("stream_not_stopped", stream=stream.name,
-                                   result=ack.result.name)
-        elif refused or len(acks) < len(sent):
-            self.log.event("streams_not_stopped", sent=len(sent), answered=len(acks),
-                           refused=len(refused))
+                try:
+                    self.commander.send(wire.Command.SET_MESSAGE_INTERVAL,
+                                        params(int(stream), -1), retries=0)
+                except (CommandDenied, LinkTimeout):
+                    self.log.event("stream_not_stopped", stream=stream.name)
 
     def read_params(self, names: tuple[str, ...]) -> dict[str, float | None]:
         """Read parameters of the autopilot by name, each retried like a command."""
