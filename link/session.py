@@ -33,8 +33,11 @@ from link.telemetry import STREAM_RATES_HZ, UNUSED_STREAMS, Telemetry, VehicleSt
 from mission.config import VehicleConfig
 from mission.frames import NedSetpoint
 
-CAMERA_DISCOVERY_S = 2.0
-"""Listen this long after connecting for a camera component's heartbeat."""
+CAMERA_DISCOVERY_S = 4.0
+"""Listen this long (vehicle s) from the vehicle's first heartbeat for a camera
+component's 1 Hz heartbeat: the stream requests and the clock's settling count, so at 1x
+it is 4 s instead of the 2.3 s a 2 s pause after them gave, and at 100x 4 s instead of
+6 (a 30 %-loss link misses four heartbeats in a row 0.8 % of the time, two 9 %)."""
 LINK_LOSS_WALL_FLOOR_S = 0.3
 """A link is never called lost after less wall time than this, whatever the speed-up: a
 loaded machine stalls a process for tens of milliseconds (at 20x, heartbeat_timeout_s of
@@ -198,6 +201,7 @@ class Session:
         v = self.vehicle
         self.reporter.update(phase="connecting")
         beat = self._find_vehicle()
+        found_wall_s = time.monotonic()
         flavour = autopilots.flavour_for(beat.autopilot)
         if flavour is None:
             raise Abort(Outcome.REFUSED, f"system {beat.system_id} is neither PX4 nor "
@@ -217,7 +221,8 @@ class Session:
         if got is None:
             self.log.event("no_vehicle_clock", note="no time_boot_ms received; timing on the "
                                                     "wall clock")
-        self.pause(min(CAMERA_DISCOVERY_S, v.connect_timeout_s))
+        listened_s = (time.monotonic() - found_wall_s) * self.clock.rate
+        self.pause(max(0.0, min(CAMERA_DISCOVERY_S, v.connect_timeout_s) - listened_s))
         self._find_camera(beat)
 
     def _find_vehicle(self) -> wire.Heartbeat:
