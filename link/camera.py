@@ -309,6 +309,11 @@ class CameraClient:
         return Confirmation(image_index=index, time_s=self._clock.now_s(), attempts=attempt,
                             source=source, sequence=pending.sequence, shot_time_s=shot_time_s)
 
+    def _confirmed_by(self, pending: _Pending, event: wire.ImageCaptured, attempt: int
+                      ) -> Confirmation:
+        """The capture confirmed by ``event``: its image, source and shot time."""
+        return self._done(pending, event.index, event.source, attempt, event.time_boot_s)
+
     def capture(self, key: object = None, poll: Callable[[], None] | None = None
                 ) -> Confirmation | Missing:
         """Take one image for capture ``key``; retry at the same pose up to ``retries`` times.
@@ -353,8 +358,7 @@ class CameraClient:
             deadline = self._clock.deadline(self.timeout_s)
             event = self._wait(mark, pending.count_before, deadline.expired)
             if event is not None and event.ok:
-                return self._done(pending, event.index, event.source, attempt,
-                                  event.time_boot_s)
+                return self._confirmed_by(pending, event, attempt)
             if event is not None:
                 pending.failed = True
                 reasons.append(f"camera reported image {event.index} failed")
@@ -383,8 +387,7 @@ class CameraClient:
         settle = self._clock.deadline(max(0.0, pending.settle_s - self._clock.now_s()))
         event = self._wait(mark, pending.count_before, settle.expired, success_only=True)
         if event is not None:
-            return self._done(pending, event.index, event.source, attempt,
-                                  event.time_boot_s)
+            return self._confirmed_by(pending, event, attempt)
         count_after = self.discover() if self.counts else None
         step = next_step(Settled(pending.failed, pending.count_before, count_after))
         if step is Next.TAKEN:
@@ -397,8 +400,7 @@ class CameraClient:
             pending.open = False  # counted: nothing was taken
             return None
         found = self._request_lost(pending, mark)  # can't count: ask for the image itself
-        return None if found is None else self._done(pending, found.index, found.source,
-                                                     attempt, found.time_boot_s)
+        return None if found is None else self._confirmed_by(pending, found, attempt)
 
     def _fetch(self, pending: _Pending, attempt: int, mark: int) -> Confirmation:
         """The camera counted this capture's image: ask for its confirmation (pose, time);
@@ -407,8 +409,7 @@ class CameraClient:
         found = self._request_lost(pending, mark)
         self.recovered += 1
         if found is not None:
-            return self._done(pending, found.index, found.source, attempt,
-                              found.time_boot_s)
+            return self._confirmed_by(pending, found, attempt)
         return self._done(pending, pending.count_before + self._first_index(),
                           "camera_capture_status", attempt)
 

@@ -10,9 +10,11 @@ before the fix it acted on the failure report and took image 1 under a new numbe
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
+from collections.abc import Iterator
 
 import pytest
 
@@ -105,14 +107,17 @@ class RaceCamera(threading.Thread):
         self.conn.close()
 
 
-def test_resent_trigger_of_a_failed_shot_takes_the_image_and_nothing_more():
+@contextlib.contextmanager
+def _client_and(peer_class: type[RaceCamera]) -> Iterator[tuple[CameraClient, RaceCamera]]:
+    """The real CameraClient (real Commander, Telemetry and Wire) bound to a staged peer
+    that has been heard; both stopped on the way out."""
     port = free_udp_port()
     link = wire.Wire(f"udpin:127.0.0.1:{port}", None)
     telemetry = Telemetry(link)
     commander = Commander(link, telemetry.clock, timeout_s=0.5, retries=5)
     camera = CameraClient(link, commander, telemetry.clock, component_id=CAMERA,
                           on_autopilot=False, timeout_s=2.0, retries=2, sequence_base=1000)
-    peer = RaceCamera(port)
+    peer = peer_class(port)
     link.start()
     peer.start()
     try:
@@ -121,12 +126,17 @@ def test_resent_trigger_of_a_failed_shot_takes_the_image_and_nothing_more():
             assert time.monotonic() < deadline, "the peer was not heard"
             time.sleep(0.02)
         link.bind(1, frozenset({1, CAMERA}))
-        assert camera.discover() == 0
-        result = camera.capture(key=0)
+        yield camera, peer
     finally:
         peer.done.set()
         peer.join(timeout=2)
         link.close()
+
+
+def test_resent_trigger_of_a_failed_shot_takes_the_image_and_nothing_more():
+    with _client_and(RaceCamera) as (camera, peer):
+        assert camera.discover() == 0
+        result = camera.capture(key=0)
     assert peer.shots[:2] == [(1001, 0), (1001, 1)], "the race was staged"
     assert isinstance(result, Confirmation), result
     assert result.image_index == 0 and result.sequence == 1001
@@ -166,21 +176,7 @@ def test_the_count_asked_for_ahead_is_used_or_asked_again(answered: bool) -> Non
     """prefetch_count: the trigger follows without a round trip for the count when its
     answer came while the vehicle held; when it did not, the capture reads the count
     itself (never triggers on no count), and the image is confirmed either way."""
-    port = free_udp_port()
-    link = wire.Wire(f"udpin:127.0.0.1:{port}", None)
-    telemetry = Telemetry(link)
-    commander = Commander(link, telemetry.clock, timeout_s=0.5, retries=5)
-    camera = CameraClient(link, commander, telemetry.clock, component_id=CAMERA,
-                          on_autopilot=False, timeout_s=2.0, retries=2, sequence_base=1000)
-    peer = CountingCamera(port)
-    link.start()
-    peer.start()
-    try:
-        deadline = time.monotonic() + 10
-        while telemetry.state().heartbeat_s is None or telemetry.state().time_boot_s is None:
-            assert time.monotonic() < deadline, "the peer was not heard"
-            time.sleep(0.02)
-        link.bind(1, frozenset({1, CAMERA}))
+    with _client_and(CountingCamera) as (camera, peer):
         assert camera.discover() == 0 and peer.count_requests == 1
         peer.count_requests = 0
         first = camera.capture(key=0)  # image 0, counted at the trigger
@@ -189,10 +185,6 @@ def test_the_count_asked_for_ahead_is_used_or_asked_again(answered: bool) -> Non
         time.sleep(0.3)  # the hold
         requests_before_trigger = peer.count_requests
         second = camera.capture(key=1)
-    finally:
-        peer.done.set()
-        peer.join(timeout=2)
-        link.close()
     assert isinstance(first, Confirmation) and isinstance(second, Confirmation)
     assert (first.image_index, second.image_index) == (0, 1)
     assert requests_before_trigger == 2  # capture 0's own read, then the one ahead

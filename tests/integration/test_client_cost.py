@@ -10,8 +10,10 @@ that they fail when a poll or a stream comes back and never because the machine 
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import json
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -52,14 +54,15 @@ def test_an_idle_wait_wakes_ten_times_a_vehicle_second_not_fifty(tmp_path: Path)
     assert checks[0] >= 5, "the wait must still look at its condition while nothing comes"
 
 
-def test_the_client_hears_only_the_streams_it_asks_for(tmp_path: Path) -> None:
-    speedup = 10.0
+@contextlib.contextmanager
+def _connected(tmp_path: Path, speedup: float
+               ) -> Iterator[tuple[Session, collections.Counter[str]]]:
+    """A real Session connected to a sim-vehicle (PX4 flavour, no gimbal: a MAVLink gimbal
+    device streams its attitude and heartbeat unasked, whatever the client asks), with a
+    count of the events heard since the connection, kind by kind."""
     port = free_udp_port()
     with start_sim(["--link", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
-                    "--estimate-delay", "0", "--state-log-rate", "0",
-                    # a MAVLink gimbal device streams its attitude (10 Hz) and heartbeat
-                    # unasked, whatever the client asks: not what this test counts
-                    "--no-gimbal"]):
+                    "--estimate-delay", "0", "--state-log-rate", "0", "--no-gimbal"]):
         vehicle = dataclasses.replace(VEHICLE, connect_timeout_s=20.0)
         options = FlightOptions(connection=f"udpin:127.0.0.1:{port}", log_dir=tmp_path)
         session = Session(vehicle, options)
@@ -69,14 +72,19 @@ def test_the_client_hears_only_the_streams_it_asks_for(tmp_path: Path) -> None:
         try:
             session.connect()
             kinds.clear()
-            received = session.link.stats.received
-            start_s = session.clock.now_s()
-            session.pause(20.0)
-            span_s = session.clock.now_s() - start_s
-            received = session.link.stats.received - received
+            yield session, kinds
         finally:
             session.stop()
             session.close()
+
+
+def test_the_client_hears_only_the_streams_it_asks_for(tmp_path: Path) -> None:
+    with _connected(tmp_path, speedup=10.0) as (session, kinds):
+        received = session.link.stats.received
+        start_s = session.clock.now_s()
+        session.pause(20.0)
+        span_s = session.clock.now_s() - start_s
+        received = session.link.stats.received - received
     per_s = {kind: n / span_s for kind, n in kinds.items()}
     # the unused streams are asked to stop without a round trip each; the acks, read
     # later in order, name the ones the vehicle would not stop (sim-vehicle streams only
@@ -115,31 +123,16 @@ def test_a_hover_wakes_the_flight_with_the_position_not_the_attitude(tmp_path: P
     its idle timer, not also at every attitude (10 Hz, another phase): those woke the
     flight's thread 10 more times a vehicle second, for a yaw every wait reads with the
     next position anyway."""
-    speedup = 5.0
-    port = free_udp_port()
-    with start_sim(["--link", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
-                    "--estimate-delay", "0", "--state-log-rate", "0", "--no-gimbal"]):
-        vehicle = dataclasses.replace(VEHICLE, connect_timeout_s=20.0)
-        options = FlightOptions(connection=f"udpin:127.0.0.1:{port}", log_dir=tmp_path)
-        session = Session(vehicle, options)
-        kinds: collections.Counter[str] = collections.Counter()
-        session.link.listen(lambda event: kinds.update([type(event).__name__]))
-        session.start()
-        checks = [0]
+    checks = [0]
 
-        def never(_state: VehicleState) -> bool:
-            checks[0] += 1
-            return False
+    def never(_state: VehicleState) -> bool:
+        checks[0] += 1
+        return False
 
-        try:
-            session.connect()
-            kinds.clear()
-            start_s = session.clock.now_s()
-            session.telemetry.wait_for(never, 10.0, wall_floor=False)
-            span_s = session.clock.now_s() - start_s
-        finally:
-            session.stop()
-            session.close()
+    with _connected(tmp_path, speedup=5.0) as (session, kinds):
+        start_s = session.clock.now_s()
+        session.telemetry.wait_for(never, 10.0, wall_floor=False)
+        span_s = session.clock.now_s() - start_s
     assert kinds["Attitude"] / span_s >= 3.0, "the attitude must still stream"
     # positions (<= 10) + other non-quiet messages (heartbeat 1, mission current 1, home
     # 0.5, clock samples) + the idle timer when a position is late: measured 13.7-13.9
