@@ -68,12 +68,19 @@ class SetpointStream:
     """Sends SET_POSITION_TARGET_LOCAL_NED at ``rate_hz`` (vehicle clock) while started."""
 
     def __init__(self, link: wire.Wire, clock: VehicleClockEstimate, rate_hz: float,
-                 feed_forward: str = "none") -> None:
-        if not 0 < rate_hz <= 1000:
-            raise ValueError(f"setpoint rate must be in (0, 1000] Hz, got {rate_hz}")
+                 feed_forward: str = "none", hold_rate_hz: float | None = None) -> None:
+        hold_rate_hz = rate_hz if hold_rate_hz is None else hold_rate_hz
+        for rate in (rate_hz, hold_rate_hz):
+            if not 0 < rate <= 1000:
+                raise ValueError(f"setpoint rate must be in (0, 1000] Hz, got {rate}")
         self._link = link
         self._clock = clock
         self.period_s = 1.0 / rate_hz
+        # A fixed target needs no fine steps, only to keep the vehicle's watch fed (PX4:
+        # COM_OF_LOSS_T, 1 s): half the demo flight is holds, and its setpoints were a
+        # third of the client's CPU (docs/benchmarks.md, "2026-12-22, later").
+        self.hold_period_s = 1.0 / hold_rate_hz
+        self._holding = False
         self._lock = threading.Lock()
         self._motion: Motion | None = None
         self._motion_start_s = 0.0
@@ -103,6 +110,7 @@ class SetpointStream:
             self._motion = lambda _t, setpoint=setpoint: setpoint
             self._motion_start_s = self._clock.now_s()
             self._last = target
+            self._holding = True
 
     def follow(self, motion: Motion, start_s: float | None = None) -> float:
         """Send ``motion(t)``, ``t`` = vehicle seconds since ``start_s`` (default now).
@@ -114,6 +122,7 @@ class SetpointStream:
             self._motion = motion
             self._motion_start_s = start
             self._last = _as_setpoint(motion(0.0)).pose
+            self._holding = False
         return start
 
     def current(self) -> NedSetpoint | None:
@@ -164,13 +173,14 @@ class SetpointStream:
                                                 pose.down_m, pose.yaw_rad,
                                                 target.velocity_m_s, target.accel_m_s2)
                 self.sent += 1
-            next_wall += self._clock.wall_for(self.period_s)
+            period_s = self.hold_period_s if self._holding else self.period_s
+            next_wall += self._clock.wall_for(period_s)
             now = time.monotonic()
-            if next_wall < now - self._clock.wall_for(self.period_s):
+            if next_wall < now - self._clock.wall_for(period_s):
                 next_wall = now  # fell behind (a stall): no burst to catch up
             # never sleep longer than a period at speed-up 1 (a bad rate estimate must
             # not silence the stream)
-            delay = min(next_wall - now, self.period_s)
+            delay = min(next_wall - now, period_s)
             if delay > 0:
                 # a plain sleep wakes for half the CPU of Event.wait (30 against 60 us
                 # here, 20 times a second); stop() waits for it, at most one period

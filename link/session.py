@@ -152,7 +152,8 @@ class Session:
         self.commander = Commander(self.link, self.clock, vehicle.command_timeout_s,
                                    vehicle.command_retries)
         self.stream = SetpointStream(self.link, self.clock, vehicle.setpoint_rate_hz,
-                                     vehicle.setpoint_feed_forward)
+                                     vehicle.setpoint_feed_forward,
+                                     vehicle.hold_setpoint_rate_hz)
         self.camera: CameraClient | None = None  # once connected
         self.gimbal = None  # link.gimbal.GimbalClient, once pre-flight found the one needed
         self.flavour: Flavour | None = None

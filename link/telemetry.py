@@ -45,6 +45,11 @@ seeds: 17 % worst without this check, tests/unit/test_vehicle_clock.py)."""
 _CLOCK_FIRST_SPAN_S = 0.02  # a rough first rate, refined as samples come
 _MIN_RATE, _MAX_RATE = 0.01, 1000.0  # speed-ups beyond these are a broken clock
 _CLOCK_REFRESH_S = 0.1  # wall s between full passes over the window for the offset
+# ... and vehicle s: at 1x a pass every 0.1 s was 2,100 passes over ~70 samples in a demo
+# flight (30 ms of CPU in a hot loop, 8 ms now; more in place) to follow a rate that does
+# not change there (two crystals differ by parts per million); from 10x up the wall
+# time decides.
+_CLOCK_REFRESH_VEHICLE_S = 1.0
 # A wait never ends sooner than this in wall time: no process answers faster than the
 # operating system schedules it, whatever the simulator's speed-up.
 MIN_WALL_WAIT_S = 0.05
@@ -141,6 +146,7 @@ class VehicleClockEstimate:
         self._last_s = 0.0
         self._settled = False
         self._refreshed_s = -float("inf")  # wall s of the last full offset pass
+        self._refreshed_boot_s = -float("inf")  # the vehicle's time said at that pass
         self._heard_s = -float("inf")  # the latest time the vehicle itself has said
 
     def sample(self, time_boot_s: float, wall_s: float | None = None) -> None:
@@ -151,6 +157,7 @@ class VehicleClockEstimate:
                 self._samples.clear()  # the vehicle rebooted
                 self._last_s = 0.0
                 self._refreshed_s = -float("inf")
+                self._refreshed_boot_s = -float("inf")
                 self._heard_s = -float("inf")
             self._samples.append((wall_s, time_boot_s))
             self._heard_s = max(self._heard_s, time_boot_s)
@@ -163,10 +170,12 @@ class VehicleClockEstimate:
             # client's costliest line); in between, with the rate held, the new sample
             # can only lower the delay: vehicle time = rate * wall + offset stays one line.
             if (self._offset_s is not None and self._settled
-                    and wall_s - self._refreshed_s < _CLOCK_REFRESH_S):
+                    and (wall_s - self._refreshed_s < _CLOCK_REFRESH_S
+                         or time_boot_s - self._refreshed_boot_s < _CLOCK_REFRESH_VEHICLE_S)):
                 self._offset_s = max(self._offset_s, time_boot_s - self._rate * wall_s)
                 return
             self._refreshed_s = wall_s
+            self._refreshed_boot_s = time_boot_s
             first_wall, first_boot = self._samples[0]
             span = wall_s - first_wall
             if span >= _CLOCK_FIRST_SPAN_S and time_boot_s > first_boot:

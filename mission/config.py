@@ -218,6 +218,10 @@ class VehicleConfig:
     settle_yaw_rad: float = num("yaw error under which the vehicle is settled", lo=0,
                                 lo_open=True, hi=math.pi, yaml_key="settle_yaw_deg")
     setpoint_rate_hz: float = num("offboard setpoint stream rate", lo=5, hi=50)
+    hold_setpoint_rate_hz: float = num("setpoint rate while the target is fixed (hover, "
+                                       "capture): PX4 leaves OFFBOARD when none comes "
+                                       "for COM_OF_LOSS_T (1 s)", lo=2, lo_open=True, hi=50,
+                                       default=10.0)
     takeoff_height_m: float = num("height of the path's first row above the take-off "
                                   "point", lo=0, lo_open=True, hi=50)
     end_action: str = choice("after the last row: land at the start or hover there",

@@ -13,6 +13,7 @@ import statistics
 
 import pytest
 
+from link import telemetry
 from link.telemetry import VehicleClockEstimate, least_delay_rate
 
 MESSAGE_PERIOD_S = 0.05
@@ -107,3 +108,44 @@ def test_the_settled_rate_at_100x_holds_through_stalls() -> None:
         settled_after = _feed(clock, _samples(100.0, 0.3, seed, stalls=True))
         assert settled_after is not None and settled_after < 0.1, seed
         assert clock.rate == pytest.approx(100.0, rel=0.02), seed
+
+
+
+def _passes_once_settled(monkeypatch: pytest.MonkeyPatch, clock: VehicleClockEstimate,
+                         samples: list[tuple[float, float]]) -> int:
+    """Feed all ``samples``; the full passes over the window (one ``least_delay_rate``
+    each, ``_agrees`` aside) made after the clock settled."""
+    calls = [0]
+    real = telemetry.least_delay_rate
+
+    def counted(window, rough_rate):
+        calls[0] += 1
+        return real(window, rough_rate)
+    monkeypatch.setattr(telemetry, "least_delay_rate", counted)
+    at_settling = None
+    for wall_s, vehicle_s in samples:
+        clock.sample(vehicle_s, wall_s)
+        if at_settling is None and clock.settled:
+            at_settling = calls[0]
+    assert at_settling is not None
+    return calls[0] - at_settling
+
+
+def test_at_1x_the_window_is_passed_over_once_a_vehicle_second(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # 60 s at 1x, 20 samples a second: a pass every 0.1 s of wall time was 600 passes
+    clock = VehicleClockEstimate()
+    passes = _passes_once_settled(monkeypatch, clock, _samples(1.0, 60.0, seed=5,
+                                                               stalls=False))
+    assert 55 <= passes <= 61  # ~1.05 s apart: the first sample a second after
+    assert clock.rate == pytest.approx(1.0, rel=0.001)
+
+
+def test_at_100x_the_wall_time_still_decides_the_passes(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # 1 s of wall time at 100x: a pass every 0.1 s of wall time (10 vehicle s), as before
+    clock = VehicleClockEstimate()
+    passes = _passes_once_settled(monkeypatch, clock, _samples(100.0, 1.0, seed=6,
+                                                               stalls=False))
+    assert 9 <= passes <= 10
+    assert clock.rate == pytest.approx(100.0, rel=0.005)
