@@ -30,8 +30,14 @@ test: setup
 lint: setup
 	$(BIN)/ruff check .
 
+# The benchmarks that need nothing but the repo; those that fly a given path on a given
+# vehicle (the SITLs, two cores pinned) take it on their command line: docs/benchmarks.md.
+BENCH_BY_HAND := bench_sitl bench_tracking bench_capture_margins bench_idle_core
+
 bench: setup
-	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
+	for b in benchmarks/bench_*.py; do \
+	    case " $(BENCH_BY_HAND) " in *" $$(basename $$b .py) "*) echo "skip $$b (by hand)"; continue;; esac; \
+	    $(PY) $$b || exit 1; done
 
 clean:
 	rm -rf out .pytest_cache
