@@ -3,7 +3,7 @@
 
 A real Wire sends to a socket standing where the vehicle would; the clock has heard no
 vehicle, so it is the wall clock (rate 1) and the setpoints' ``time_boot_ms`` are wall
-milliseconds since it started.
+milliseconds since it started. ``receiver``: tests/unit/conftest.py.
 """
 
 from __future__ import annotations
@@ -23,15 +23,6 @@ from mission.frames import NedSetpoint
 
 SPAN_S = 1.0
 """Wall seconds of each phase (at 20 Hz and 10 Hz: 20 and 10 setpoints)."""
-
-
-@pytest.fixture
-def receiver():
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    sock.settimeout(0.5)
-    yield sock
-    sock.close()
 
 
 def _received(sock: socket.socket) -> list[tuple[float, float]]:

@@ -328,16 +328,6 @@ def test_a_signed_link_takes_pymavlinks_path(monkeypatch: pytest.MonkeyPatch,
 # ------------------------------------------------------------------ sending
 
 
-@pytest.fixture
-def receiver():
-    """A socket standing where the vehicle would, for a ``udpout:`` Wire to send to."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    sock.settimeout(5.0)
-    yield sock
-    sock.close()
-
-
 def _setpoints(seed: int, count: int) -> list[tuple]:
     """send_position_target arguments: each mask, random and edge values."""
     rng = random.Random(seed)
