@@ -92,6 +92,7 @@ class GimbalManager:
         the device's true attitude (ArduPilot rate mode integrates the target)."""
         self._report_lock = False
         self.next_heartbeat_s = 0.0
+        self._measured_s: float | None = None  # sim time of the device's last step
         self._next_report_s = 0.0
 
     # ----- configuration ------------------------------------------------------------------
@@ -382,8 +383,12 @@ class GimbalManager:
         d = self.device
         heading = self.vehicle_yaw_rad()
         yaw = wrap_pi(d.yaw_rad + heading) if d.yaw_lock else d.yaw_rad
+        # stamped with the step the attitude belongs to, not the clock read later: a loaded
+        # host between the two made a reported rate 25 % off (test_sim_gimbal, one CI run)
+        measured_s = self.now_s() if self._measured_s is None else self._measured_s
+        measured_ms = int(measured_s * 1000) & 0xFFFFFFFF
         self.mav_dev.gimbal_device_attitude_status_send(
-            0, 0, self._ms(), self._device_flags(), euler_quaternion(d.pitch_rad, yaw), 0.0,
+            0, 0, measured_ms, self._device_flags(), euler_quaternion(d.pitch_rad, yaw), 0.0,
             d.pitch_rate_rad_s, d.yaw_rate_rad_s, 0, heading, NAN, 0)
 
     def device_information(self) -> None:
@@ -398,6 +403,7 @@ class GimbalManager:
     def update(self, now_s: float, dt_s: float) -> None:
         """Move the gimbal; the device component's heartbeat (1 Hz) and reports."""
         self.device.step(dt_s, self.vehicle_yaw_rad())
+        self._measured_s = now_s  # the device stamps its report with its measurement's time
         if not self.device_component or self.mav_dev is None:
             return
         if now_s >= self.next_heartbeat_s:
