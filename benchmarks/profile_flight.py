@@ -11,6 +11,10 @@ each Python call down, so read the shares, not the absolute seconds.
     python benchmarks/profile_flight.py --path out/plan/path.csv --speedup 20
     python benchmarks/profile_flight.py --speedup 1 --sim-arg=--ideal   # the still stub
     python benchmarks/profile_flight.py --speedup 1 --sim-arg=--ideal --no-profile
+
+``--no-profile`` also prints each thread's voluntary context switches (its wake-ups, from
+``/proc/self/task/TID/status``; Linux only): CPU per wake-up tells a cost per message
+from a cost per wake-up.
 """
 
 from __future__ import annotations
@@ -90,6 +94,7 @@ def _thread_times(args: argparse.Namespace) -> int:
     """One dry run with each thread's CPU seconds taken as it ends (and the main
     thread's before and after the flight's imports)."""
     cpu: dict[str, float] = {}
+    switches: dict[str, int] = {}
     lock = threading.Lock()
     original_run = threading.Thread.run
 
@@ -98,8 +103,10 @@ def _thread_times(args: argparse.Namespace) -> int:
             original_run(self)
         finally:
             key = self.name.split(" ")[0]
+            woken = _voluntary_switches()
             with lock:
                 cpu[key] = cpu.get(key, 0.0) + time.thread_time()
+                switches[key] = switches.get(key, 0) + woken
 
     threading.Thread.run = timed_run  # type: ignore[method-assign]
     start = time.thread_time()
@@ -114,11 +121,26 @@ def _thread_times(args: argparse.Namespace) -> int:
     threading.Thread.run = original_run  # type: ignore[method-assign]
     cpu["main (imports)"] = imported - start
     cpu["main (run)"] = done - imported
-    print(f"\nexit {code}; CPU seconds per thread:")
+    switches["main (run)"] = _voluntary_switches()
+    print(f"\nexit {code}; CPU seconds and voluntary context switches per thread:")
     for name, seconds in sorted(cpu.items(), key=lambda kv: -kv[1]):
-        print(f"  {name:24s} {seconds:7.3f}")
+        woken = switches.get(name)
+        per = "" if not woken else f" {woken:7d}  {seconds / woken * 1e6:6.0f} us a wake-up"
+        print(f"  {name:24s} {seconds:7.3f}{per}")
     print(f"  {'all':24s} {sum(cpu.values()):7.3f}")
     return code
+
+
+def _voluntary_switches() -> int:
+    """The calling thread's voluntary context switches so far (0 where /proc lacks them)."""
+    try:
+        status = Path(f"/proc/self/task/{threading.get_native_id()}/status").read_text()
+    except OSError:
+        return 0
+    for line in status.splitlines():
+        if line.startswith("voluntary_ctxt_switches:"):
+            return int(line.split()[1])
+    return 0
 
 
 if __name__ == "__main__":

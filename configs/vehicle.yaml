@@ -10,7 +10,7 @@ on_missing_capture: continue  # or abort
 settle_position_m: 0.10
 settle_speed_m_s: 0.05
 settle_yaw_deg: 2.0
-setpoint_rate_hz: 20.0        # 5-50 Hz
+setpoint_rate_hz: 20.0        # 5-50 Hz; with feed-forward guided_timeout_s >= 4 periods
 hold_setpoint_rate_hz: 10.0   # while the target is fixed; PX4 needs > 2 Hz (COM_OF_LOSS_T 1 s)
 takeoff_height_m: 1.5         # the path's first row is this high above the take-off point
 end_action: land              # or hover

@@ -530,7 +530,29 @@ def load_planner_params(path: Path) -> PlannerParams:
 
 def load_vehicle(path: Path) -> VehicleConfig:
     """Read ``vehicle.yaml``."""
-    return build(VehicleConfig, _read_yaml(path), str(path))
+    return _finish_vehicle(build(VehicleConfig, _read_yaml(path), str(path)), str(path))
+
+
+GUIDED_TIMEOUT_MIN_PERIODS = 4
+"""GUID_TIMEOUT must be at least this many setpoint periods: the gap two setpoints lost
+in a row leave (three periods), and one more for the link's jitter."""
+
+
+def _finish_vehicle(v: VehicleConfig, source: str) -> VehicleConfig:
+    """Cross-key rules. ArduPilot's GUIDED stops carrying a moving target along (its
+    velocity and acceleration set to zero) once GUID_TIMEOUT passes without a setpoint:
+    a timeout of a period or two would make every lost setpoint of a lossy link a stop
+    (at 30 % loss, two in a row start at one setpoint in eleven)."""
+    if v.setpoint_feed_forward != "none" and v.guided_timeout_s is not None:
+        least_s = GUIDED_TIMEOUT_MIN_PERIODS / v.setpoint_rate_hz
+        if v.guided_timeout_s < least_s - 1e-9:
+            raise ConfigError(
+                f"{source}: key 'guided_timeout_s': {v.guided_timeout_s:g} s is under "
+                f"{GUIDED_TIMEOUT_MIN_PERIODS} periods of setpoint_rate_hz "
+                f"{v.setpoint_rate_hz:g} ({least_s:.3g} s): ArduPilot would stop between "
+                "setpoints whenever two are lost; raise guided_timeout_s or "
+                "setpoint_rate_hz, or set setpoint_feed_forward: none")
+    return v
 
 
 _MISSION_KEYS = ("camera", "planner", "vehicle", "cloud", "box")
@@ -586,7 +608,7 @@ def load_vehicle_or_mission_config(path: Path) -> VehicleConfig | MissionConfig:
     data = _read_yaml(path)
     if "vehicle" in data and isinstance(data.get("vehicle"), str):
         return load_mission_config(path)
-    return build(VehicleConfig, data, str(path))
+    return _finish_vehicle(build(VehicleConfig, data, str(path)), str(path))
 
 
 def load_vehicle_or_mission(path: Path) -> VehicleConfig:

@@ -105,6 +105,9 @@ BAD_VEHICLES = {
     "inf": ({"hold_s": float("inf")}, "key 'hold_s': must be finite"),
     "deg range": ({"settle_yaw_deg": 181}, "key 'settle_yaw_deg': 181 is out of range"),
     "latitude range": ({"home_lat_deg": 91}, "key 'home_lat_deg': 91 is out of range"),
+    "guided timeout under 4 setpoint periods": (
+        {"setpoint_rate_hz": 10.0, "guided_timeout_s": 0.25},
+        "key 'guided_timeout_s': 0.25 s is under 4 periods of setpoint_rate_hz 10 (0.4 s)"),
 }
 
 
@@ -118,6 +121,25 @@ def test_bad_vehicle_names_file_and_key(tmp_path: Path, case: str) -> None:
     assert str(path) in message
     assert expected in message
     assert "\n" not in message
+
+
+def test_guided_timeout_against_the_setpoint_rate(tmp_path: Path) -> None:
+    """Worked numbers: 4 periods are 0.2 s at 20 Hz (the default 0.25 s passes), 0.4 s
+    at 10 Hz, 0.8 s at 5 Hz; the rule is off when nothing would be propagated."""
+    assert load_vehicle(_bad_vehicle(tmp_path, setpoint_rate_hz=20.0,
+                                     guided_timeout_s=0.2)).guided_timeout_s == 0.2
+    assert load_vehicle(_bad_vehicle(tmp_path, setpoint_rate_hz=10.0,
+                                     guided_timeout_s=0.4)).setpoint_rate_hz == 10.0
+    with pytest.raises(ConfigError, match=r"0.7 s is under 4 periods of setpoint_rate_hz 5 "
+                                          r"\(0.8 s\)"):
+        load_vehicle(_bad_vehicle(tmp_path, setpoint_rate_hz=5.0, guided_timeout_s=0.7))
+    for relaxed in ({"setpoint_feed_forward": "none"}, {"guided_timeout_s": None}):
+        loaded = load_vehicle(_bad_vehicle(tmp_path, setpoint_rate_hz=5.0, **relaxed))
+        assert loaded.setpoint_rate_hz == 5.0
+    mission = _write(tmp_path, "vehicle_only.yaml", yaml.safe_load(
+        _bad_vehicle(tmp_path, setpoint_rate_hz=5.0).read_text()))
+    with pytest.raises(ConfigError, match="guided_timeout_s"):
+        load_vehicle_or_mission(mission)
 
 
 def test_deg_keys_convert_and_keep_degrees_in_messages(tmp_path: Path) -> None:
