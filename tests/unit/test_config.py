@@ -136,10 +136,8 @@ def test_guided_timeout_against_the_setpoint_rate(tmp_path: Path) -> None:
     for relaxed in ({"setpoint_feed_forward": "none"}, {"guided_timeout_s": None}):
         loaded = load_vehicle(_bad_vehicle(tmp_path, setpoint_rate_hz=5.0, **relaxed))
         assert loaded.setpoint_rate_hz == 5.0
-    mission = _write(tmp_path, "vehicle_only.yaml", yaml.safe_load(
-        _bad_vehicle(tmp_path, setpoint_rate_hz=5.0).read_text()))
     with pytest.raises(ConfigError, match="guided_timeout_s"):
-        load_vehicle_or_mission(mission)
+        load_vehicle_or_mission(_bad_vehicle(tmp_path, setpoint_rate_hz=5.0))
 
 
 def test_deg_keys_convert_and_keep_degrees_in_messages(tmp_path: Path) -> None:
